@@ -252,7 +252,8 @@ def log(x):
     """Logarithm of a unit pose ``(..., 8)``: log x = (θ/2) n + ε ½ t (DQ Robotics).
 
     r = cos(θ/2) + n sin(θ/2). The half angle is atan2(‖r⃗‖, r0) (= acos(r0) for unit r);
-    no sign flip is applied, so x and −x have different logs (as in DQ Robotics).
+    no sign flip is applied, so x and −x have different logs (as in DQ Robotics), and
+    exp(log x) = x for every unit x.
     """
     r = primary(x)
     v = r[..., 1:]
@@ -264,6 +265,9 @@ def log(x):
     s = jnp.sqrt(jnp.where(small | (s2 == 0), 1.0, s2))
     ratio = jnp.where(small, (1.0 - s2 / (3.0 * c_safe**2)) / c_safe, jnp.arctan2(s, c) / s)
     lp = ratio[..., None] * v
+    # r = −1 exactly (a 2π rotation): the axis is undefined; take k̂ as DQ Robotics does
+    # for the identity, so that exp(log x) = x still holds.
+    lp = jnp.where(((s2 == 0) & (c < 0))[..., None], jnp.array([0.0, 0.0, jnp.pi], v.dtype), lp)
     t = translation(x)
     return jnp.concatenate([jnp.zeros_like(c)[..., None], lp, jnp.zeros_like(c)[..., None], 0.5 * t], axis=-1)
 
