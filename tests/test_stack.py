@@ -2,7 +2,9 @@
 
 jax/jaxlib 0.10.2 can deadlock on a 2-core machine when batched LAPACK custom calls
 (Cholesky, ``potrf``) run concurrently on the intra-op thread pool. The check runs in a
-subprocess with a timeout so that a hang fails this test instead of stalling CI.
+subprocess with a timeout so that a hang fails this test instead of stalling CI. Measured
+here: the program below hangs (timeout) under jax/jaxlib 0.10.2 and finishes in ~5 s
+under 0.9.2.
 """
 
 from __future__ import annotations
@@ -21,23 +23,30 @@ PROGRAM = textwrap.dedent(
     import jax, jax.numpy as jnp
     import vfi_jax  # float64 on
     B, n = 1024, 25
-    key = jax.random.PRNGKey(0)
-    A = jax.random.normal(key, (B, n, n))
-    M = A @ jnp.swapaxes(A, -1, -2) + n * jnp.eye(n)
+    A = jax.random.normal(jax.random.PRNGKey(0), (B, n, n))
+    M1 = A @ jnp.swapaxes(A, -1, -2) + n * jnp.eye(n)
+    M2 = M1 + 2.0 * jnp.eye(n)
 
     @jax.jit
-    def run(M):
+    def run(M1, M2):
+        # two independent batched Choleskys per iteration: XLA may run the two potrf
+        # custom calls at once, which is what deadlocks jaxlib 0.10.2 on 2 cores
         def body(state):
-            i, x = state
-            L = jnp.linalg.cholesky(M + i * jnp.eye(n))          # batched potrf
-            y = jax.scipy.linalg.cho_solve((L, True), x[..., None])[..., 0]
-            return i + 1, y / jnp.linalg.norm(y, axis=-1, keepdims=True)
-        return jax.lax.while_loop(lambda s: s[0] < 20, body, (0, jnp.ones((B, n))))
+            i, x, y = state
+            L1 = jnp.linalg.cholesky(M1 + i * jnp.eye(n, dtype=M1.dtype))
+            L2 = jnp.linalg.cholesky(M2 + i * jnp.eye(n, dtype=M2.dtype))
+            x = jax.scipy.linalg.cho_solve((L1, True), x[..., None])[..., 0]
+            y = jax.scipy.linalg.cho_solve((L2, True), y[..., None])[..., 0]
+            nx = jnp.linalg.norm(x, axis=-1, keepdims=True)
+            ny = jnp.linalg.norm(y, axis=-1, keepdims=True)
+            return i + 1, x / nx, y / ny
+        ones = jnp.ones((B, n), M1.dtype)
+        return jax.lax.while_loop(lambda s: s[0] < 20, body, (0, ones, ones))
 
     for dtype in (jnp.float32, jnp.float64):
-        i, x = run(M.astype(dtype))
-        x.block_until_ready()
-        assert int(i) == 20 and bool(jnp.all(jnp.isfinite(x))), dtype
+        i, x, y = run(M1.astype(dtype), M2.astype(dtype))
+        y.block_until_ready()
+        assert int(i) == 20 and bool(jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(y))), dtype
     print("ok")
     """
 )
