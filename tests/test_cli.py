@@ -1,0 +1,79 @@
+"""The ``vfi-jax`` command line: export-mjcf, good and bad input."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import pytest
+
+from vfi_jax.cli import main
+from vfi_jax.robot import DEFAULT_ROBOT
+
+CORIN = Path(str(DEFAULT_ROBOT))
+
+
+@pytest.fixture
+def bad_yaml(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text(CORIN.read_text().replace("a: [0.06, 0.15, 0.134]", "a: [0.06, 0.15]"))
+    return f
+
+
+def test_export_mjcf(tmp_path, capsys):
+    out = tmp_path / "corin.xml"
+    assert main(["export-mjcf", str(CORIN), "-o", str(out)]) == 0
+    assert "corin: 18 hinge joints, 6 feet" in capsys.readouterr().out
+    model = mujoco.MjModel.from_xml_path(str(out))
+    assert (model.nq, model.njnt) == (25, 19)
+    assert [p.name for p in tmp_path.iterdir()] == ["corin.xml"]
+
+
+def test_export_mjcf_default_robot(tmp_path):
+    """Without a path the packaged Corin model is exported."""
+    default, explicit = tmp_path / "default.xml", tmp_path / "explicit.xml"
+    assert main(["export-mjcf", "-o", str(default)]) == 0
+    assert main(["export-mjcf", str(CORIN), "-o", str(explicit)]) == 0
+    assert default.read_text() == explicit.read_text()
+
+
+def test_bad_robot_exits_2_and_writes_nothing(tmp_path, bad_yaml, capsys):
+    out = tmp_path / "x.xml"
+    assert main(["export-mjcf", str(bad_yaml), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    expected = f"vfi-jax: error: {bad_yaml}: legs.L1.dh.a: expected 3 finite numbers, got 2"
+    assert err.strip() == expected
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]
+
+
+def test_missing_robot_file_exits_2(tmp_path, capsys):
+    assert main(["export-mjcf", str(tmp_path / "nope.yaml"), "-o", str(tmp_path / "x.xml")]) == 2
+    assert "nope.yaml" in capsys.readouterr().err
+    assert not (tmp_path / "x.xml").exists()
+
+
+def _console_script() -> str:
+    script = Path(sys.executable).with_name("vfi-jax")
+    return str(script) if script.exists() else shutil.which("vfi-jax")
+
+
+def test_console_script(tmp_path, bad_yaml):
+    """The installed ``vfi-jax`` entry point, in a fresh process."""
+    script = _console_script()
+    assert script, "vfi-jax console script not installed"
+    good = subprocess.run(
+        [script, "export-mjcf", str(CORIN), "-o", "corin.xml"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120,
+    )
+    assert good.returncode == 0, good.stderr
+    mujoco.MjModel.from_xml_path(str(tmp_path / "corin.xml"))
+    bad = subprocess.run(
+        [script, "export-mjcf", str(bad_yaml), "-o", "x.xml"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120,
+    )
+    assert bad.returncode == 2
+    assert "legs.L1.dh.a: expected 3 finite numbers, got 2" in bad.stderr
+    assert not (tmp_path / "x.xml").exists()
