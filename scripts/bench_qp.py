@@ -1,0 +1,307 @@
+"""Benchmark the batched posture QP solver against JAX and C baselines on one fixed set.
+
+    python scripts/bench_qp.py                       # CPU: B = 1, 64, 1024, 8192
+    python scripts/bench_qp.py --gpu --only ours     # GPU: adds B = 65,536, our solver only
+    python scripts/bench_qp.py --sizes 1 64 --skip boxosqp qpax --out benchmarks/x.json
+
+Problems: ``vfi_jax.qp_problems.random_posture_qps`` (n = 25 velocities + 48 slacks, 64 rows:
+48 soft, 16 hard; one equality; bounds on everything), seed 20261214, the first B of one
+65,536-problem draw (``DRAW``). Accuracy: max constraint violation over the batch, and the max
+objective gap |f − f*| / |f*| over the first ``--n-ref`` problems against
+``reference_posture`` (quadprog / DAQP / Clarabel), computed here or read from
+``--ref-file`` (a JSON list of f*, so a GPU machine without qpsolvers can report gaps).
+
+Rows: ours (float64, float32; cold and warm start), jaxopt BoxOSQP under vmap (through
+``backend="jaxopt_osqp"``), qpax (a generic dense JAX interior-point method), and DAQP /
+quadprog / OSQP one problem at a time (qpsolvers, default settings; OSQP eps 1e-5 with
+polishing). The
+sequential solvers' throughput does not depend on B: they run once on ``--n-seq``
+problems. ``--cap NAME=B`` bounds the batch of a slow baseline (defaults: boxosqp 1024,
+qpax 1024). Prints a table and writes JSON with machine, versions, dtype and device.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+import jax
+import jax.numpy as jnp
+
+import vfi_jax  # noqa: F401  (float64 on)
+from vfi_jax import qp
+from vfi_jax.qp_problems import (
+    posture_cost,
+    posture_dense,
+    posture_violation,
+    random_posture_qps,
+    reference_posture,
+    take,
+)
+
+SEED = 20261214
+DRAW = 65536  # problems are the first B of one draw of this many (the draw depends on its size)
+BASELINES = ("ours", "boxosqp", "qpax", "daqp", "quadprog", "osqp")
+
+
+def cpu_model():
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+def versions():
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for dist in ("jax", "jaxlib", "numpy", "jaxopt", "qpax", "qpsolvers", "daqp", "quadprog",
+                 "osqp", "clarabel"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
+def timed(fn, reps):
+    """(first-call seconds, best steady-state seconds, output)."""
+    t = time.perf_counter()
+    out = jax.block_until_ready(fn())
+    first = time.perf_counter() - t
+    best = np.inf
+    for _ in range(reps):
+        t = time.perf_counter()
+        out = jax.block_until_ready(fn())
+        best = min(best, time.perf_counter() - t)
+    return first, best, out
+
+
+def accuracy(probs, qd, s, f_ref):
+    """(max violation over the batch, max relative objective gap over the reference set)."""
+    B = qd.shape[0]
+    viol = max(posture_violation(take(probs, i), qd[i], s[i]) for i in range(B))
+    k = min(B, len(f_ref))
+    gap = max(abs(posture_cost(take(probs, i), qd[i], s[i]) - f_ref[i]) / abs(f_ref[i])
+              for i in range(k))
+    return viol, gap
+
+
+def perturbed(probs, rng, scale=0.01):
+    """The 'next step' of each problem: J, e, W, w moved by ~1 % (warm-start test)."""
+    out = dict(probs)
+    for key in ("J", "e", "W"):
+        out[key] = probs[key] * (1 + scale * rng.normal(size=probs[key].shape))
+    out["w"] = probs["w"] + scale * np.abs(probs["w"]).mean() * rng.normal(size=probs["w"].shape)
+    out["s_max"] = np.where(probs["s_max"] > 0, np.maximum(-out["w"], 0), 0)
+    return out
+
+
+def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk):
+    args = {k: jnp.asarray(v[:B], dtype) for k, v in probs.items()}
+    first, best, r = timed(lambda: qp.solve_posture_qp(**args, chunk=chunk), reps)
+    qd, s = np.asarray(r.qd, np.float64), np.asarray(r.s, np.float64)
+    viol, gap = accuracy({k: v[:B] for k, v in probs.items()}, qd, s, f_ref)
+    its = np.asarray(r.iterations)
+    row = dict(solver=f"ours (chunk {chunk})", dtype=jnp.dtype(dtype).name, B=B, compile_s=first - best,
+               qps=B / best, viol=viol, gap=gap, it_med=float(np.median(its)),
+               it_max=int(its.max()), solved=float(np.mean(np.asarray(r.status) == 0)))
+    # warm start: from the solution of the same problem, and from the previous 'step'
+    x_same = jnp.concatenate([r.qd, r.s], axis=-1)
+    r_same = qp.solve_posture_qp(**args, x0=x_same, chunk=chunk)
+    prev = {k: jnp.asarray(v[:B], dtype) for k, v in warm_probs.items()}
+    rp = qp.solve_posture_qp(**prev, chunk=chunk)
+    r_next = qp.solve_posture_qp(**args, x0=jnp.concatenate([rp.qd, rp.s], axis=-1), chunk=chunk)
+    row.update(
+        warm_same_it_med=float(np.median(np.asarray(r_same.iterations))),
+        warm_same_it_max=int(np.max(np.asarray(r_same.iterations))),
+        warm_next_it_med=float(np.median(np.asarray(r_next.iterations))),
+        warm_next_it_max=int(np.max(np.asarray(r_next.iterations))),
+        warm_solved=float(np.mean(np.asarray(r_next.status) == 0)),
+    )
+    return row
+
+
+def bench_boxosqp(probs, B, reps, f_ref):
+    args = {k: jnp.asarray(v[:B]) for k, v in probs.items()}
+    first, best, r = timed(
+        lambda: qp.solve_posture_qp(**args, backend="jaxopt_osqp", chunk=None), reps)
+    viol, gap = accuracy({k: v[:B] for k, v in probs.items()}, np.asarray(r.qd), np.asarray(r.s), f_ref)
+    its = np.asarray(r.iterations)
+    return dict(solver="jaxopt BoxOSQP (tol 1e-3)", dtype="float64", B=B, compile_s=first - best,
+                qps=B / best, viol=viol, gap=gap, it_med=float(np.median(its)),
+                it_max=int(its.max()), solved=float(np.mean(np.asarray(r.status) == 0)))
+
+
+def qpax_form(probs, B):
+    """All B problems in one shape for qpax: x = (q̇, s) ∈ R^(n+m), Gx ≤ h with the bounds
+    as rows; a hard row's slack is uncoupled, unbounded and costed (so it stays 0)."""
+    J, W, sm = probs["J"][:B], probs["W"][:B], probs["s_max"][:B]
+    n, m = J.shape[-1], W.shape[-2]
+    soft = (sm > 0).astype(float)
+    eye_n, eye_m = np.eye(n), np.eye(m)
+    P = np.zeros((B, n + m, n + m))
+    P[:, :n, :n] = 2 * (np.einsum("bki,bkj->bij", J, J) + probs["lam"][:B, None, None] ** 2 * eye_n)
+    P[:, n:, n:] = 2 * np.where(soft > 0, probs["alpha"][:B, None] ** 2, 1.0)[:, :, None] * eye_m
+    c = np.concatenate([2 * np.einsum("bki,bk->bi", J, probs["e"][:B]), np.zeros((B, m))], axis=1)
+    Z = np.zeros((B, m, n))
+    G = np.concatenate([
+        np.concatenate([W, -soft[:, :, None] * eye_m], axis=2),      # W q̇ − s ≤ w
+        np.concatenate([np.broadcast_to(eye_n, (B, n, n)), np.zeros((B, n, m))], axis=2),
+        np.concatenate([-np.broadcast_to(eye_n, (B, n, n)), np.zeros((B, n, m))], axis=2),
+        np.concatenate([Z, soft[:, :, None] * eye_m], axis=2),       # s ≤ s_max
+        np.concatenate([Z, -soft[:, :, None] * eye_m], axis=2),      # −s ≤ 0
+    ], axis=1)
+    h = np.concatenate([probs["w"][:B], probs["qd_max"][:B], -probs["qd_min"][:B],
+                        np.where(soft > 0, sm, 1.0), np.where(soft > 0, 0.0, 1.0)], axis=1)
+    A = np.concatenate([probs["a_eq"][:B], np.zeros((B, probs["a_eq"].shape[1], m))], axis=2)
+    return P, c, A, probs["b_eq"][:B], G, h
+
+
+def bench_qpax(probs, B, reps, f_ref):
+    import qpax
+
+    n = probs["J"].shape[-1]
+    fn = jax.jit(jax.vmap(lambda Q, c, A, b, G, h: qpax.solve_qp(Q, c, A, b, G, h, solver_tol=1e-8)))
+    arrs = tuple(jnp.asarray(a) for a in qpax_form(probs, B))
+    first, best, out = timed(lambda: fn(*arrs), reps)
+    x = np.asarray(out[0])
+    qd, s = x[:, :n], x[:, n:] * (probs["s_max"][:B] > 0)
+    viol, gap = accuracy({k: v[:B] for k, v in probs.items()}, qd, s, f_ref)
+    its = np.asarray(out[5])
+    return dict(solver="qpax (tol 1e-8)", dtype="float64", B=B, compile_s=first - best, qps=B / best,
+                viol=viol, gap=gap, it_med=float(np.median(its)), it_max=int(its.max()),
+                solved=float(np.mean(np.asarray(out[4]))))
+
+
+def bench_sequential(probs, name, n_seq, f_ref):
+    """One problem at a time in a Python loop (the throughput is per problem, B-free)."""
+    import qpsolvers
+
+    dense = [posture_dense(take(probs, i)) for i in range(n_seq)]
+    n = probs["J"].shape[-1]
+    solver, opts = {
+        "daqp": ("daqp", {}),
+        "quadprog": ("quadprog", {}),
+        "osqp": ("osqp", dict(eps_abs=1e-5, eps_rel=1e-5, polishing=True)),
+    }[name]
+    t = time.perf_counter()
+    xs = [qpsolvers.solve_qp(P, q, G, h, A, b, lb, ub, solver=solver, **opts)
+          for P, q, G, h, A, b, lb, ub, _ in dense]
+    dt = time.perf_counter() - t
+    ok = [x is not None for x in xs]
+    qd = np.stack([x[:n] if x is not None else np.zeros(n) for x in xs])
+    s = np.stack([d[8] @ x[n:] if x is not None else np.zeros(d[8].shape[0])
+                  for x, d in zip(xs, dense)])
+    sub = {k: v[:n_seq] for k, v in probs.items()}
+    good = [i for i in range(n_seq) if ok[i]]
+    viol = max(posture_violation(take(sub, i), qd[i], s[i]) for i in good)
+    gap = max(abs(posture_cost(take(sub, i), qd[i], s[i]) - f_ref[i]) / abs(f_ref[i])
+              for i in good if i < len(f_ref))
+    return dict(solver=name + " (qpsolvers)", dtype="float64",
+                B=n_seq, compile_s=0.0, qps=n_seq / dt, viol=viol, gap=gap, it_med=None,
+                it_max=None, solved=float(np.mean(ok)))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=None)
+    ap.add_argument("--gpu", action="store_true", help="add B = 65,536 (default sizes)")
+    ap.add_argument("--only", nargs="+", choices=BASELINES, default=None)
+    ap.add_argument("--skip", nargs="+", choices=BASELINES, default=())
+    ap.add_argument("--cap", nargs="+", default=["boxosqp=1024", "qpax=1024"],
+                    help="NAME=B: largest batch for a baseline")
+    ap.add_argument("--dtypes", nargs="+", default=["float64", "float32"])
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--chunk", nargs="+", default=["auto"],
+                    help="chunk settings of our solver to compare (int, 'none' or 'auto')")
+    ap.add_argument("--n-ref", type=int, default=300, help="problems with a reference optimum")
+    ap.add_argument("--n-seq", type=int, default=300, help="problems for the sequential solvers")
+    ap.add_argument("--ref-file", default=None, help="JSON list of reference optima f* to read")
+    ap.add_argument("--save-ref", default=None, help="write the reference optima computed here")
+    ap.add_argument("--out", default="benchmarks/qp_cpu.json")
+    a = ap.parse_args()
+
+    sizes = a.sizes or ([1, 64, 1024, 8192] + ([65536] if a.gpu else []))
+    run = [b for b in (a.only or BASELINES) if b not in a.skip]
+    caps = {k: int(v) for k, v in (c.split("=") for c in a.cap)}
+    probs = random_posture_qps(np.random.default_rng(SEED), DRAW)
+    warm_probs = perturbed(probs, np.random.default_rng(SEED + 1))
+    if a.ref_file:
+        with open(a.ref_file) as f:
+            f_ref = json.load(f)[: a.n_ref]
+    else:
+        f_ref = [reference_posture(take(probs, i))[2] for i in range(a.n_ref)]
+    if a.save_ref:
+        with open(a.save_ref, "w") as f:
+            json.dump(f_ref, f)
+
+    rows = []
+    print(f"device {jax.devices()[0]}  jax {jax.__version__}", flush=True)
+    for B in sizes:
+        if "ours" in run:
+            for dt in a.dtypes:
+                for ch in a.chunk:
+                    ch = None if ch == "none" else ch if ch == "auto" else int(ch)
+                    rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch))
+                    print(fmt(rows[-1]), flush=True)
+        if "boxosqp" in run and B <= caps.get("boxosqp", B):
+            rows.append(bench_boxosqp(probs, B, max(1, a.reps // 3), f_ref))
+            print(fmt(rows[-1]), flush=True)
+        if "qpax" in run and B <= caps.get("qpax", B):
+            rows.append(bench_qpax(probs, B, max(1, a.reps // 3), f_ref))
+            print(fmt(rows[-1]), flush=True)
+    for name in ("daqp", "quadprog", "osqp"):
+        if name in run:
+            rows.append(bench_sequential(probs, name, a.n_seq, f_ref))
+            print(fmt(rows[-1]), flush=True)
+
+    dev = jax.devices()[0]
+    meta = dict(machine=platform.node(), cpu=cpu_model(), cores=jax.local_device_count() if
+                dev.platform != "cpu" else __import__("os").cpu_count(), device=str(dev),
+                device_kind=dev.device_kind, platform=dev.platform, versions=versions(),
+                seed=SEED, n_ref=len(f_ref), problem="n=25+48 slacks, 64 rows (48 soft), 1 eq",
+                date=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
+    print()
+    print(table(rows))
+    with open(a.out, "w") as f:
+        json.dump(dict(meta=meta, rows=rows), f, indent=1)
+    print("wrote", a.out)
+
+
+def fmt(r):
+    it = "" if r["it_med"] is None else f"{r['it_med']:.0f}/{r['it_max']}"
+    warm = ""
+    if "warm_next_it_med" in r:
+        warm = f" warm(same {r['warm_same_it_med']:.0f}/{r['warm_same_it_max']}, next {r['warm_next_it_med']:.0f}/{r['warm_next_it_max']})"
+    return (f"{r['solver']:28s} {r['dtype']:8s} B={r['B']:6d} {r['qps']:12,.0f} QP/s "
+            f"compile {r['compile_s']:6.2f}s viol {r['viol']:.1e} gap {r['gap']:.1e} "
+            f"it {it} solved {r['solved']:.3f}{warm}")
+
+
+def table(rows):
+    head = ("| solver | dtype | B | QP/s | compile s | max viol | max gap | it med/max | "
+            "solved | warm it (same / next step) |")
+    lines = [head, "|" + "---|" * 10]
+    for r in rows:
+        it = "–" if r["it_med"] is None else f"{r['it_med']:.0f} / {r['it_max']}"
+        warm = "–"
+        if "warm_next_it_med" in r:
+            warm = (f"{r['warm_same_it_med']:.0f}/{r['warm_same_it_max']} · "
+                    f"{r['warm_next_it_med']:.0f}/{r['warm_next_it_max']}")
+        lines.append(f"| {r['solver']} | {r['dtype']} | {r['B']:,} | {r['qps']:,.0f} | "
+                     f"{r['compile_s']:.2f} | {r['viol']:.1e} | {r['gap']:.1e} | {it} | "
+                     f"{r['solved']:.3f} | {warm} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,419 @@
+"""The batched QP solver (vfi_jax.qp) against reference solvers, plus its status contract.
+
+Oracles: quadprog / DAQP / Clarabel through qpsolvers (``reference_posture`` keeps the best
+feasible answer) and scipy's HiGHS for LPs. Tolerances are the issue's: float64 max
+constraint violation ≤ 1e-8 and relative objective gap ≤ 1e-7.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import jax
+import jax.numpy as jnp
+import pytest
+import qpsolvers
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linprog
+
+import vfi_jax  # noqa: F401  (float64)
+from vfi_jax import qp
+from vfi_jax.qp import Status
+from vfi_jax.qp_problems import (
+    posture_cost,
+    posture_dense,
+    posture_violation,
+    random_posture_qps,
+    reference_posture,
+    take,
+)
+
+VIOL, GAP = 1e-8, 1e-7
+F32_VIOL, F32_GAP = 2e-4, 2e-3  # float32, SOLVED lanes (docs/qp.md)
+
+
+def jnp_args(p, dtype=jnp.float64):
+    return {k: jnp.asarray(v, dtype) for k, v in p.items()}
+
+
+def qp_general_args(p):
+    """The posture problem p (one) in solve_qp's form, x = (q̇, s), hard slacks fixed at 0."""
+    J, W, s_max = p["J"], p["W"], p["s_max"]
+    n, m = J.shape[1], W.shape[0]
+    soft = s_max > 0
+    P = np.zeros((n + m, n + m))
+    P[:n, :n] = 2 * (J.T @ J + p["lam"] ** 2 * np.eye(n))
+    P[n:, n:] = 2 * p["alpha"] ** 2 * np.eye(m)
+    q = np.concatenate([2 * J.T @ p["e"], np.zeros(m)])
+    C = np.concatenate([W, -np.eye(m)], axis=1)
+    A = np.concatenate([p["a_eq"], np.zeros((1, m))], axis=1)
+    lb = np.concatenate([p["qd_min"], np.zeros(m)])
+    ub = np.concatenate([p["qd_max"], np.where(soft, s_max, 0.0)])
+    return P, q, A, p["b_eq"], C, np.full(m, -np.inf), p["w"], lb, ub
+
+
+def active_count(p, qd, s, tol=1e-7):
+    rows = np.abs(p["W"] @ qd - s - p["w"]) < tol
+    bounds = (np.abs(qd - p["qd_min"]) < tol) | (np.abs(qd - p["qd_max"]) < tol)
+    return int(rows.sum() + bounds.sum())
+
+
+@pytest.fixture(scope="module")
+def family():
+    """1,000 posture-like problems, their reference optima and our batched solution."""
+    p = random_posture_qps(np.random.default_rng(11), 1000)
+    refs = [reference_posture(take(p, i)) for i in range(1000)]
+    r = qp.solve_posture_qp(**jnp_args(p))
+    return p, refs, jax.tree_util.tree_map(np.asarray, r)
+
+
+# ----------------------------------------------------------------------------------
+# Accuracy against the reference solvers
+# ----------------------------------------------------------------------------------
+
+
+def test_posture_qps_match_reference(family):
+    p, refs, r = family
+    assert np.all(r.status == Status.SOLVED)
+    viol = np.array([posture_violation(take(p, i), r.qd[i], r.s[i]) for i in range(1000)])
+    cost = np.array([posture_cost(take(p, i), r.qd[i], r.s[i]) for i in range(1000)])
+    f_ref = np.array([ref[2] for ref in refs])
+    assert viol.max() <= VIOL
+    assert np.max(np.abs(cost - f_ref) / np.abs(f_ref)) <= GAP
+    np.testing.assert_allclose(r.objective, cost, rtol=1e-12, atol=1e-14)
+    assert np.all(r.primal_residual <= VIOL)
+    # the family exercises active sets of every size: from a handful to a degenerate vertex
+    sizes = np.array([active_count(take(p, i), ref[0], ref[1]) for i, ref in enumerate(refs)])
+    assert sizes.min() <= 10 and sizes.max() >= 60 and len(np.unique(sizes)) >= 30
+
+
+def test_general_entry_point_on_posture_qps(family):
+    p, refs, _ = family
+    k = 200
+    args = [np.stack(a) for a in zip(*(qp_general_args(take(p, i)) for i in range(k)))]
+    r = jax.tree_util.tree_map(np.asarray, qp.solve_qp(*map(jnp.asarray, args)))
+    assert np.all(r.status == Status.SOLVED)
+    n = p["J"].shape[-1]
+    for i in range(k):
+        qd, s = r.x[i, :n], r.x[i, n:]
+        assert posture_violation(take(p, i), qd, s) <= VIOL
+        # this entry point's objective is ½xᵀPx + qᵀx = cost − ‖e‖², relative to which the gap
+        # is measured (the constant ‖e‖² is unknown to it)
+        e = p["e"][i]
+        obj_ref = refs[i][2] - e @ e
+        assert abs(r.objective[i] - obj_ref) <= GAP * abs(obj_ref)
+
+
+def random_generic_qp(rng, n=8, m=6, p=2, rank=None, lp=False):
+    """A feasible generic QP with mixed finite/infinite, one- and two-sided bounds."""
+    x_feas = rng.normal(size=n)
+    if lp:
+        P = np.zeros((n, n))
+    else:
+        F = rng.normal(size=(rank or n, n))
+        P = F.T @ F
+    q = rng.normal(size=n)
+    A = rng.normal(size=(p, n))
+    b = A @ x_feas
+    C = rng.normal(size=(m, n))
+    Cx = C @ x_feas
+    l = Cx - rng.uniform(0, 1, m)
+    u = Cx + rng.uniform(0, 1, m)
+    l[rng.uniform(size=m) < 0.3] = -np.inf
+    u[rng.uniform(size=m) < 0.3] = np.inf
+    lb = x_feas - rng.uniform(0.1, 2, n)
+    ub = x_feas + rng.uniform(0.1, 2, n)
+    if not lp:  # LPs keep every box bound so that they are bounded
+        lb[rng.uniform(size=n) < 0.3] = -np.inf
+        ub[rng.uniform(size=n) < 0.3] = np.inf
+    return P, q, A, b, C, l, u, lb, ub
+
+
+def generic_violation(P, q, A, b, C, l, u, lb, ub, x):
+    Cx = C @ x
+    return max(np.max(np.abs(A @ x - b), initial=0), np.max(np.maximum(Cx - u, 0)),
+               np.max(np.maximum(l - Cx, 0)), np.max(np.maximum(x - ub, 0)),
+               np.max(np.maximum(lb - x, 0)))
+
+
+def test_generic_qps_match_reference():
+    rng = np.random.default_rng(5)
+    probs = [random_generic_qp(rng, rank=None if i % 2 else 4) for i in range(120)]
+    r = jax.tree_util.tree_map(
+        np.asarray, qp.solve_qp(*[jnp.asarray(np.stack(a)) for a in zip(*probs)])
+    )
+    assert np.all(r.status == Status.SOLVED)
+    for i, (P, q, A, b, C, l, u, lb, ub) in enumerate(probs):
+        G = np.concatenate([C[np.isfinite(u)], -C[np.isfinite(l)]])
+        h = np.concatenate([u[np.isfinite(u)], -l[np.isfinite(l)]])
+        x_ref = qpsolvers.solve_qp(P, q, G, h, A, b, lb, ub, solver="clarabel",
+                                   tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+        f_ref = 0.5 * x_ref @ P @ x_ref + q @ x_ref
+        x = r.x[i]
+        assert generic_violation(P, q, A, b, C, l, u, lb, ub, x) <= VIOL
+        assert abs(r.objective[i] - f_ref) <= GAP * max(abs(f_ref), 1e-3) + 1e-9
+        assert r.primal_residual[i] <= VIOL
+
+
+def test_lps_match_highs():
+    rng = np.random.default_rng(6)
+    probs = [random_generic_qp(rng, lp=True) for _ in range(60)]
+    r = jax.tree_util.tree_map(
+        np.asarray, qp.solve_qp(*[jnp.asarray(np.stack(a)) for a in zip(*probs)])
+    )
+    assert np.all(r.status == Status.SOLVED)
+    for i, (P, q, A, b, C, l, u, lb, ub) in enumerate(probs):
+        fu, fl = np.isfinite(u), np.isfinite(l)
+        ref = linprog(q, A_ub=np.concatenate([C[fu], -C[fl]]), b_ub=np.concatenate([u[fu], -l[fl]]),
+                      A_eq=A, b_eq=b, bounds=list(zip(lb, ub)), method="highs")
+        assert ref.status == 0
+        assert generic_violation(P, q, A, b, C, l, u, lb, ub, r.x[i]) <= VIOL
+        assert abs(r.objective[i] - ref.fun) <= GAP * max(abs(ref.fun), 1e-3) + 1e-9
+
+
+# ----------------------------------------------------------------------------------
+# The status contract
+# ----------------------------------------------------------------------------------
+
+
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), e_scale=st.floats(-4, 3), w_scale=st.floats(-3, 1))
+def test_zero_feasible_posture_qps_are_always_solved(seed, e_scale, w_scale):
+    rng = np.random.default_rng(seed)
+    p = random_posture_qps(rng, 16)
+    p["e"] = p["e"] * 10.0**e_scale
+    p["w"] = p["w"] * 10.0**w_scale
+    p["s_max"] = p["s_max"] * 10.0**w_scale
+    r = qp.solve_posture_qp(**jnp_args(p))
+    assert np.all(np.asarray(r.status) == Status.SOLVED)
+    for i in range(16):
+        assert posture_violation(take(p, i), np.asarray(r.qd[i]), np.asarray(r.s[i])) <= VIOL
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "open solver bug: in this batch of 16 (seed 2480, e ×10) lane 10 ends NUMERICAL_ERROR "
+    "at iteration 15 (a non-finite Newton step; dual residual 7.5e-8), although the same "
+    "problem solved alone converges; found by hypothesis, see docs/qp.md"))
+def test_known_batched_numerical_error_case():
+    rng = np.random.default_rng(2480)
+    p = random_posture_qps(rng, 16)
+    p["e"] = p["e"] * 10.0
+    r = qp.solve_posture_qp(**jnp_args(p))
+    assert np.all(np.asarray(r.status) == Status.SOLVED)
+
+
+def test_padded_rows_change_nothing():
+    p = random_posture_qps(np.random.default_rng(3), 8)
+    pad = 16
+    padded = dict(p)
+    padded["W"] = np.concatenate([p["W"], np.zeros((8, pad, 25))], axis=1)
+    padded["w"] = np.concatenate([p["w"], np.full((8, pad), 1e6)], axis=1)
+    padded["s_max"] = np.concatenate([p["s_max"], np.zeros((8, pad))], axis=1)
+    r0 = qp.solve_posture_qp(**jnp_args(p))
+    r1 = qp.solve_posture_qp(**jnp_args(padded))
+    assert np.all(np.asarray(r1.status) == Status.SOLVED)
+    np.testing.assert_allclose(r1.qd, r0.qd, atol=1e-7)
+    np.testing.assert_allclose(r1.objective, r0.objective, rtol=1e-8)
+    np.testing.assert_array_equal(np.asarray(r1.s[:, -pad:]), 0.0)
+
+
+def test_drift_qp_without_rows_matches_closed_form():
+    """Eq. (19): no inequality rows, infinite bounds; the KKT system gives the answer."""
+    rng = np.random.default_rng(4)
+    J, e = rng.normal(size=(6, 25)), rng.normal(size=6)
+    lam = 0.1
+    r = rng.normal(size=4)
+    a = np.zeros((1, 25))
+    a[0, :4] = r / np.linalg.norm(r)
+    res = qp.solve_posture_qp(J, e, lam, 1.0, np.zeros((0, 25)), np.zeros(0), np.zeros(0),
+                              np.full(25, -np.inf), np.full(25, np.inf), a, np.zeros(1))
+    H = J.T @ J + lam**2 * np.eye(25)
+    K = np.block([[H, a.T], [a, np.zeros((1, 1))]])
+    x = np.linalg.solve(K, np.concatenate([-J.T @ e, [0.0]]))[:25]
+    assert int(res.status) == Status.SOLVED
+    np.testing.assert_allclose(res.qd, x, atol=1e-9)
+
+
+def test_primal_infeasible_is_detected():
+    n = 3
+    eye = np.eye(n)
+    # x0 ≤ −1 and x0 ≥ 1 through C; an equality outside the box; a contradictory LP
+    C = np.array([[1.0, 0, 0], [-1.0, 0, 0]])
+    probs = [
+        (eye, np.ones(n), np.zeros((0, n)), np.zeros(0), C, np.full(2, -np.inf),
+         np.array([-1.0, -1.0]), np.full(n, -np.inf), np.full(n, np.inf)),
+        (eye, np.ones(n), np.ones((1, n)), np.array([10.0]), np.zeros((2, n)), np.full(2, -1.0),
+         np.full(2, 1.0), -np.ones(n), np.ones(n)),
+        (0 * eye, np.ones(n), np.zeros((0, n)), np.zeros(0), C, np.full(2, -np.inf),
+         np.array([-1.0, -1.0]), -5 * np.ones(n), 5 * np.ones(n)),
+    ]
+    for args in probs:
+        r = qp.solve_qp(*args)
+        assert int(r.status) == Status.PRIMAL_INFEASIBLE, args
+        assert np.all(np.isfinite(np.asarray(r.x)))
+    # a lower bound above its upper bound is reported at once
+    r = qp.solve_qp(eye, np.ones(n), np.zeros((0, n)), np.zeros(0), np.zeros((0, n)),
+                    np.zeros(0), np.zeros(0), np.array([0.0, 2.0, 0.0]), np.ones(n))
+    assert int(r.status) == Status.PRIMAL_INFEASIBLE and int(r.iterations) == 0
+    # posture QP with two contradictory hard rows: a·q̇ ≤ −1 and −a·q̇ ≤ −1
+    p = take(random_posture_qps(np.random.default_rng(8), 1), 0)
+    p["W"][-1] = -p["W"][-2]
+    p["w"][-2:] = -1.0
+    p["s_max"][-2:] = 0.0
+    r = qp.solve_posture_qp(**jnp_args(p))
+    assert int(r.status) == Status.PRIMAL_INFEASIBLE
+    assert np.all(np.isfinite(np.asarray(r.qd)))
+
+
+def test_unbounded_is_detected():
+    n = 2
+    none = (np.zeros((0, n)), np.zeros(0), np.zeros((0, n)), np.zeros(0), np.zeros(0))
+    # LP min −x0 on x ≥ 0; QP min −x0 + x1² with x0 free and x1 bounded
+    lp = qp.solve_qp(np.zeros((n, n)), np.array([-1.0, 0.0]), *none, np.zeros(n), np.full(n, np.inf))
+    P = np.diag([0.0, 2.0])
+    qpr = qp.solve_qp(P, np.array([-1.0, 0.0]), *none, np.array([-np.inf, -1.0]), np.array([np.inf, 1.0]))
+    for r in (lp, qpr):
+        assert int(r.status) == Status.DUAL_INFEASIBLE
+        assert np.all(np.isfinite(np.asarray(r.x)))
+
+
+@pytest.mark.parametrize("field,value", [("J", np.nan), ("W", np.inf), ("w", np.nan),
+                                         ("qd_min", np.inf), ("qd_max", -np.inf), ("e", -np.inf)])
+def test_non_finite_input_gives_a_status_and_finite_output(field, value):
+    p = random_posture_qps(np.random.default_rng(9), 4)
+    p[field] = p[field].copy()
+    p[field][1].flat[0] = value
+    r = qp.solve_posture_qp(**jnp_args(p))
+    status = np.asarray(r.status)
+    assert status[1] == Status.NON_FINITE_INPUT
+    assert np.all(status[[0, 2, 3]] == Status.SOLVED)  # the other lanes are unaffected
+    for leaf in jax.tree_util.tree_leaves(r):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    np.testing.assert_array_equal(np.asarray(r.qd[1]), 0.0)
+
+
+def test_non_finite_general_input():
+    n = 3
+    good = (np.eye(n), np.ones(n), np.zeros((0, n)), np.zeros(0), np.eye(n), -np.ones(n),
+            np.ones(n), np.full(n, -np.inf), np.full(n, np.inf))
+    bad_P = (np.full((n, n), np.nan),) + good[1:]
+    bad_l = good[:5] + (np.array([np.inf, 0, 0]),) + good[6:]
+    for args in (bad_P, bad_l):
+        r = qp.solve_qp(*args)
+        assert int(r.status) == Status.NON_FINITE_INPUT
+        assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree_util.tree_leaves(r))
+    assert int(qp.solve_qp(*good).status) == Status.SOLVED
+
+
+def test_iteration_limit_is_reported():
+    p = random_posture_qps(np.random.default_rng(10), 4)
+    r = qp.solve_posture_qp(**jnp_args(p), max_iter=3)
+    assert np.all(np.asarray(r.status) == Status.MAX_ITER)
+    assert np.all(np.asarray(r.iterations) == 3)
+
+
+# ----------------------------------------------------------------------------------
+# Batching, warm start, dtypes, backends
+# ----------------------------------------------------------------------------------
+
+
+def test_vmap_equals_loop_of_single_solves():
+    p = random_posture_qps(np.random.default_rng(12), 12)
+    batched = qp.solve_posture_qp(**jnp_args(p))
+    vmapped = jax.vmap(lambda a: qp.solve_posture_qp(**a))(jnp_args(p))
+    for i in range(12):
+        single = qp.solve_posture_qp(**jnp_args(take(p, i)))
+        assert int(single.status) == int(batched.status[i]) == Status.SOLVED
+        np.testing.assert_allclose(batched.qd[i], single.qd, atol=1e-10)
+        np.testing.assert_allclose(batched.s[i], single.s, atol=1e-10)
+        assert int(batched.iterations[i]) == int(single.iterations)
+    for a, b in zip(jax.tree_util.tree_leaves(vmapped), jax.tree_util.tree_leaves(batched)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-10)
+
+
+def test_leading_batch_axes_and_chunking():
+    p = random_posture_qps(np.random.default_rng(13), 40)
+    grid = {k: v.reshape((5, 8) + v.shape[1:]) for k, v in p.items()}
+    r_grid = qp.solve_posture_qp(**jnp_args(grid), chunk=16)  # 40 = 2 chunks + a remainder
+    r_flat = qp.solve_posture_qp(**jnp_args(p), chunk=None)
+    assert r_grid.qd.shape == (5, 8, 25) and r_grid.status.shape == (5, 8)
+    np.testing.assert_allclose(np.asarray(r_grid.qd).reshape(40, 25), r_flat.qd, atol=1e-10)
+
+
+def test_warm_start_gives_the_same_solution(family):
+    p, refs, r = family
+    k = 64
+    sub = {key: v[:k] for key, v in p.items()}
+    # from the exact solution, and from the solution of a perturbed ("previous step") problem
+    prev = dict(sub)
+    rng = np.random.default_rng(14)
+    prev["J"] = sub["J"] * (1 + 0.01 * rng.normal(size=sub["J"].shape))
+    prev["e"] = sub["e"] * (1 + 0.01 * rng.normal(size=sub["e"].shape))
+    r_prev = qp.solve_posture_qp(**jnp_args(prev))
+    for x0 in (np.concatenate([r.qd[:k], r.s[:k]], 1),
+               np.concatenate([np.asarray(r_prev.qd), np.asarray(r_prev.s)], 1)):
+        w = qp.solve_posture_qp(**jnp_args(sub), x0=jnp.asarray(x0))
+        assert np.all(np.asarray(w.status) == Status.SOLVED)
+        for i in range(k):
+            assert posture_violation(take(sub, i), np.asarray(w.qd[i]), np.asarray(w.s[i])) <= VIOL
+            f = posture_cost(take(sub, i), np.asarray(w.qd[i]), np.asarray(w.s[i]))
+            assert abs(f - refs[i][2]) <= GAP * abs(refs[i][2])
+    # a non-finite warm start is an input error, not a NaN
+    bad = jnp.asarray(np.concatenate([r.qd[:k], r.s[:k]], 1)).at[0, 0].set(jnp.nan)
+    w = qp.solve_posture_qp(**jnp_args(sub), x0=bad)
+    assert int(w.status[0]) == Status.NON_FINITE_INPUT and int(w.status[1]) == Status.SOLVED
+
+
+def test_float32_to_stated_tolerance(family):
+    p, refs, _ = family
+    k = 300
+    sub = {key: v[:k] for key, v in p.items()}
+    r = qp.solve_posture_qp(**jnp_args(sub, jnp.float32))
+    assert r.qd.dtype == jnp.float32
+    status = np.asarray(r.status)
+    assert np.all(np.isin(status, [Status.SOLVED, Status.NUMERICAL_ERROR]))
+    assert np.mean(status == Status.SOLVED) >= 0.85
+    assert np.all(np.isfinite(np.asarray(r.qd))) and np.all(np.isfinite(np.asarray(r.s)))
+    for i in np.flatnonzero(status == Status.SOLVED):
+        qd, s = np.asarray(r.qd[i], np.float64), np.asarray(r.s[i], np.float64)
+        assert posture_violation(take(sub, i), qd, s) <= F32_VIOL
+        assert abs(posture_cost(take(sub, i), qd, s) - refs[i][2]) <= F32_GAP * abs(refs[i][2])
+
+
+def test_jaxopt_osqp_backend():
+    """BoxOSQP (ADMM, default tol 1e-3) is a baseline: it reports its own status, and what
+    it calls solved is feasible and near-optimal to its tolerance."""
+    p = random_posture_qps(np.random.default_rng(15), 8)
+    r = qp.solve_posture_qp(**jnp_args(p), backend="jaxopt_osqp")
+    status = np.asarray(r.status)
+    assert np.all(np.isin(status, [Status.SOLVED, Status.MAX_ITER])) and np.any(status == 0)
+    assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree_util.tree_leaves(r))
+    for i in np.flatnonzero(status == Status.SOLVED):
+        ref = reference_posture(take(p, i))
+        qd, s = np.asarray(r.qd[i]), np.asarray(r.s[i])
+        assert posture_violation(take(p, i), qd, s) <= 1e-2
+        assert abs(posture_cost(take(p, i), qd, s) - ref[2]) <= 0.1 * abs(ref[2]) + 1e-3
+    with pytest.raises(ValueError, match="unknown QP backend"):
+        qp.solve_posture_qp(**jnp_args(p), backend="nope")
+
+
+@pytest.mark.timeout(180)
+def test_batched_cholesky_in_while_loop_does_not_hang():
+    """jax_stack.md: batched LAPACK Cholesky inside a while_loop deadlocked on 2 cores with
+    jaxlib 0.10.x at B ≥ 512; one vmapped batch of 1,024 (no chunking) must finish."""
+    p = random_posture_qps(np.random.default_rng(16), 1024)
+    for dtype in (jnp.float64, jnp.float32):
+        r = qp.solve_posture_qp(**jnp_args(p, dtype), chunk=None)
+        assert np.mean(np.asarray(r.status) == Status.SOLVED) >= 0.85
+
+
+def test_result_is_a_pytree_and_status_values():
+    assert [s.value for s in Status] == [0, 1, 2, 3, 4, 5]
+    p = take(random_posture_qps(np.random.default_rng(17), 1), 0)
+    r = qp.solve_posture_qp(**jnp_args(p))
+    leaves, tree = jax.tree_util.tree_flatten(r)
+    assert len(leaves) == 7
+    assert isinstance(jax.tree_util.tree_unflatten(tree, leaves), qp.PostureQPResult)
+    assert r.status.dtype == jnp.int32
+    assert posture_dense(p)[0].shape[0] == 25 + int(np.sum(p["s_max"] > 0))

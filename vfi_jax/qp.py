@@ -1,0 +1,630 @@
+"""Batched dense QP solver: a primal-dual interior-point method (Mehrotra predictor-corrector).
+
+Two entry points, both pure, jit-compiled and vmappable, with optional leading batch axes:
+
+``solve_qp(P, q, A, b, C, l, u, lb, ub)``
+    the general problem ::
+
+        min_x  ½ xᵀ P x + qᵀ x   s.t.  A x = b,  l ≤ C x ≤ u,  lb ≤ x ≤ ub
+
+    P (n, n) symmetric positive semidefinite, q (n,), A (p, n), b (p,), C (m, n),
+    l, u (m,), lb, ub (n,). Any of l, u, lb, ub may hold ±inf (that side is absent).
+
+``solve_posture_qp(J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq)``
+    the posture generator's QP, eqs. (6), (7), (12), (13) of the paper ::
+
+        min_{q̇, s}  ‖J q̇ + e‖² + λ² ‖q̇‖² + α² ‖s‖²
+        s.t.        W q̇ ≤ w + s,   0 ≤ s ≤ s_max,   q̇_min ≤ q̇ ≤ q̇_max,   a_eq q̇ = b_eq
+
+    with one slack per VFI row. Rows with ``s_max ≤ 0`` are hard (their slack is fixed
+    at 0 and eliminated); a padded row ``0 · q̇ ≤ large`` with ``s_max = 0`` changes
+    nothing. Each interior-point iteration eliminates the slacks analytically, so the
+    linear algebra is one n × n Cholesky (n = 25 for Corin) whatever the number of rows.
+    The drift-correction QP (19) is the same call with no rows and infinite bounds.
+
+Method (see ``docs/qp.md`` for the measurements behind it): an infeasible-start primal-dual
+interior-point method on ``G x + t = h, t ≥ 0`` with Mehrotra's predictor-corrector and one
+Cholesky of the reduced Newton matrix ``P + Gᵀ (Z/T) G + AᵀA/δ`` per iteration (the
+equalities are regularised, δ = ε^⅝). Infeasibility is detected by certificates on the
+iterates (a normalised dual ray for primal infeasibility, a normalised primal ray for dual
+infeasibility), checked only while the matching residual is not converging. On CPU the
+batch is solved in vmapped chunks of 16 (``chunk``), each stopping at its own slowest
+problem.
+
+Failure is data: nothing raises inside jit. Non-finite input (NaN anywhere, ±inf outside
+the bound vectors, a lower bound of +inf or an upper bound of −inf) gives
+``Status.NON_FINITE_INPUT`` with x, residuals and objective 0; a lower bound above its upper
+bound gives ``Status.PRIMAL_INFEASIBLE`` at once (likewise zeros); an iterate that turns
+non-finite is discarded and the last finite one is returned with ``Status.NUMERICAL_ERROR``.
+Outputs are always finite.
+
+Stopping test at tolerance tol: primal residual ≤ tol (absolute), dual residual ≤ tol times
+the largest of ‖q‖∞, ‖Px‖∞, ‖Aᵀy‖∞, ‖Cᵀz‖∞, ‖z_x‖∞, and complementarity tᵀz ≤ tol·|objective|
+(the posture objective includes ‖e‖², so this is relative to the paper's cost); scales are
+floored at machine ε, so tiny problems stay accurate. Defaults: 1e-9 in float64 (measured:
+violation ≤ 1e-9, objective gap ≤ 1e-9 relative), 1e-4 in float32 (measured on SOLVED lanes:
+violation ≤ 1e-4, gap ≤ 1e-3; some 5–10 % of float32 posture solves end NUMERICAL_ERROR).
+
+``backend="jaxopt_osqp"`` solves the same problems with jaxopt's ``BoxOSQP`` (ADMM,
+imported lazily), a selectable alternative and a benchmark baseline.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+from jax.scipy.linalg import cho_solve
+
+Backend = Literal["ipm", "jaxopt_osqp"]
+
+_STEP_FRACTION = 0.99  # fraction of the step to the boundary of t, z > 0
+_CPU_CHUNK = 16  # chunk="auto" on CPU
+_THETA_COLD = 1.0  # cold start: slacks ≥ 1, multipliers 1/t
+_THETA_WARM = 0.1  # warm start from x0: slacks ≥ 0.1, multipliers 0.01/t
+_REL_REG = 3e-15  # relative diagonal regularisation of the dense Newton matrix
+
+
+class Status(enum.IntEnum):
+    """Outcome of a QP solve (``QPResult.status``, an int32 array)."""
+
+    SOLVED = 0
+    MAX_ITER = 1  # iteration limit reached before the tolerances were met
+    PRIMAL_INFEASIBLE = 2  # no x satisfies the constraints (certificate found)
+    DUAL_INFEASIBLE = 3  # the objective is unbounded below on the feasible set
+    NON_FINITE_INPUT = 4  # NaN input, ±inf outside l/u/lb/ub, or a bound of the wrong sign
+    NUMERICAL_ERROR = 5  # an iterate became non-finite; the last finite one is returned
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class QPResult:
+    """Result of ``solve_qp``; every field carries the leading batch axes ``(*B, ...)``.
+
+    x: (*B, n) solution (the last iterate unless ``status == SOLVED``; zeros, as are the
+        residuals and objective, for ``NON_FINITE_INPUT`` and for inconsistent bounds).
+    status: (*B,) int32, a ``Status`` value.
+    iterations: (*B,) int32, interior-point (or ADMM) iterations taken.
+    primal_residual: (*B,) max constraint violation of ``x``,
+        max(|Ax − b|, (Cx − u)₊, (l − Cx)₊, (x − ub)₊, (lb − x)₊), infinity norm.
+    dual_residual: (*B,) ‖P x + q + Aᵀ y + Cᵀ z_c + z_x‖∞.
+    objective: (*B,) ½ xᵀ P x + qᵀ x.
+    y: (*B, p) equality multipliers.
+    z_c: (*B, m) multipliers of l ≤ Cx ≤ u, signed: > 0 where the upper side is active,
+        < 0 where the lower side is.
+    z_x: (*B, n) multipliers of lb ≤ x ≤ ub, signed likewise.
+    """
+
+    x: jax.Array
+    status: jax.Array
+    iterations: jax.Array
+    primal_residual: jax.Array
+    dual_residual: jax.Array
+    objective: jax.Array
+    y: jax.Array
+    z_c: jax.Array
+    z_x: jax.Array
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class PostureQPResult:
+    """Result of ``solve_posture_qp``; fields carry the leading batch axes ``(*B, ...)``.
+
+    qd: (*B, n) the configuration velocity q̇ (the control input u's first part, eq. 6).
+    s: (*B, m) the slacks (0 on hard rows).
+    status, iterations, primal_residual, dual_residual: as in ``QPResult``; the residuals
+        are those of the QP in (q̇, s) (rows W q̇ − s ≤ w, bounds 0 ≤ s ≤ s_max, (13), (12)).
+    objective: (*B,) ‖J q̇ + e‖² + λ²‖q̇‖² + α²‖s‖², the cost of eqs. (6)–(7).
+    """
+
+    qd: jax.Array
+    s: jax.Array
+    status: jax.Array
+    iterations: jax.Array
+    primal_residual: jax.Array
+    dual_residual: jax.Array
+    objective: jax.Array
+
+
+def default_tolerance(dtype) -> float:
+    """Stopping tolerance used when ``tol=None``: 1e-9 for float64, 1e-4 for float32."""
+    return 1e-9 if jnp.dtype(dtype) == jnp.float64 else 1e-4
+
+
+# ----------------------------------------------------------------------------------
+# Newton-matrix structures. Each gives, for one (unbatched) problem in x ∈ R^N with
+# rows g(x) = [C x; x] ∈ R^(m+N), the products with P, C, Cᵀ and a factorisation of
+# K = P + Cᵀ diag(d_c) C + diag(d_x) + δ I (K ⪰ δ I).
+# ----------------------------------------------------------------------------------
+
+
+class _Dense:
+    """Dense P (N, N) and C (m, N); K is formed and Cholesky-factored directly."""
+
+    def __init__(self, P, C):
+        self.P, self.C = P, C
+
+    def Px(self, x):
+        return self.P @ x
+
+    def Cx(self, x):
+        return self.C @ x
+
+    def CTz(self, z):
+        return self.C.T @ z
+
+    def factor(self, d_c, d_x, reg, Ap):
+        """Factor K = P + Cᵀ diag(d_c) C + diag(d_x + reg) + ApᵀAp; return
+        solve(r, w) = (dx, C dx) with K dx = r − Cᵀ w."""
+        K = self.P + (self.C.T * d_c) @ self.C + Ap.T @ Ap + jnp.diag(d_x + reg)
+        # a relative diagonal shift keeps the factorisation finite when the weights span
+        # ~1e20 (LPs near a degenerate vertex: without it the last Newton step of the
+        # support-polygon LPs turned NaN — every one of 32 — with a shift of 1e-15 to 1e-12 all solve)
+        K = K + jnp.diag(_REL_REG * jnp.diag(K))
+        L = jnp.linalg.cholesky(K)
+
+        def solve(r, w):
+            dx = cho_solve((L, True), r - self.C.T @ w)
+            return dx, self.C @ dx
+
+        return solve
+
+
+class _Posture:
+    """x = (q̇ (n), s (m)); P = blockdiag(H, diag(p_s)); C = [W, −diag(soft)].
+
+    Hard rows (soft = 0) keep s = 0: p_s = 1 there, no bounds and no coupling. The slack
+    block of K is diagonal, σ = p_s + soft·d_c + d_s, so it is eliminated (Schur complement):
+    K_red = H + diag(d_q + δ) + Wᵀ diag(d_c (p_s + d_s) / σ) W + ApᵀAp   (n × n),
+    and each solve costs one n × n triangular pair and one product with W and Wᵀ each.
+    """
+
+    def __init__(self, H, p_s, W, soft):
+        self.H, self.p_s, self.W, self.soft = H, p_s, W, soft
+        self.n = H.shape[0]
+
+    def Px(self, x):
+        return jnp.concatenate([self.H @ x[: self.n], self.p_s * x[self.n :]])
+
+    def Cx(self, x):
+        return self.W @ x[: self.n] - self.soft * x[self.n :]
+
+    def CTz(self, z):
+        return jnp.concatenate([self.W.T @ z, -self.soft * z])
+
+    def factor(self, d_c, d_x, reg, Ap):
+        """As ``_Dense.factor``; Ap must vanish on the slack columns (eq. 12 acts on q̇)."""
+        n = self.n
+        Ap = Ap[:, :n]
+        d_q, d_s = d_x[:n], d_x[n:] + reg
+        sigma = self.p_s + self.soft * d_c + d_s
+        omega = d_c * (self.p_s + d_s) / sigma  # = d_c − (soft·d_c)²/σ without cancellation
+        K = self.H + (self.W.T * omega) @ self.W + Ap.T @ Ap + jnp.diag(d_q + reg)
+        L = jnp.linalg.cholesky(K)
+        couple = self.soft * d_c / sigma
+
+        def solve(r, w):
+            r_s = r[n:] + self.soft * w
+            dq = cho_solve((L, True), r[:n] + self.W.T @ (couple * r_s - w))
+            Wdq = self.W @ dq
+            ds = r_s / sigma + couple * Wdq
+            return jnp.concatenate([dq, ds]), Wdq - self.soft * ds
+
+        return solve
+
+
+# ----------------------------------------------------------------------------------
+# The interior-point core (one problem; vmapped by the entry points)
+# ----------------------------------------------------------------------------------
+
+
+def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
+    """Mehrotra predictor-corrector on rows g(x) = [Cx; x] with lo ≤ g ≤ hi, A x = b.
+
+    kkt: a Newton-matrix structure (``_Dense`` or ``_Posture``) for one problem in R^N.
+    lo/hi (m + N,) with ±inf marking absent sides; obj0 a constant added to the objective
+    for the relative complementarity test. Returns (x, y, z_u, z_l, iterations, status).
+
+    Each side of each row has a slack and a multiplier: g + t_u = hi, g − t_l = lo,
+    t, z > 0 (absent sides are masked: t = 1, z = 0). The equalities are regularised,
+    [K Aᵀ; A −δI], so dy = (A dx − r)/δ and a single n × n Cholesky of K + AᵀA/δ solves
+    the Newton system (an inexact Newton step: the residuals are exact, so the iterates
+    still converge to the solution of the unregularised problem).
+    """
+    dtype = q.dtype
+    N = q.shape[0]
+    m = lo.shape[0] - N
+    eps = jnp.finfo(dtype).eps
+    reg = eps**0.75  # primal regularisation of K
+    delta = eps**0.625  # equality regularisation δ (1e-10 in float64)
+    up, dn = jnp.isfinite(hi), jnp.isfinite(lo)
+    hi0, lo0 = jnp.where(up, hi, 0), jnp.where(dn, lo, 0)
+    n_act = jnp.maximum(jnp.sum(up) + jnp.sum(dn), 1)
+    inf_norm = lambda v: jnp.max(jnp.abs(v), initial=0.0)  # noqa: E731
+    tol_inf = min(1e3 * tol, 1e-3)  # certificate tolerance (rays are normalised by ∞-norm)
+    q_scale = jnp.maximum(eps, inf_norm(q))  # scales floored at eps, not 1: tiny problems stay accurate
+
+    def g(x):
+        return jnp.concatenate([kkt.Cx(x), x])
+
+    def gT(v):
+        return kkt.CTz(v[:m]) + v[m:]
+
+    def factor(d):
+        # [K Aᵀ; A −δI] [dx; dy] = [r1 − Gᵀw; r2] by (K + AᵀA/δ) dx = r1 − Gᵀw + Aᵀr2/δ and
+        # dy = (A dx − r2)/δ; solve returns (dx, dy, G-rows of dx)
+        solve_k = kkt.factor(d[:m], d[m:], reg, A / jnp.sqrt(delta))
+
+        def solve(r1, w, r2):
+            dx, Cdx = solve_k(r1 - w[m:] + A.T @ r2 / delta, w[:m])
+            return dx, (A @ dx - r2) / delta, jnp.concatenate([Cdx, dx])
+
+        return solve
+
+    def residuals(state):
+        """Residuals and convergence / infeasibility tests of an iterate (a dict)."""
+        x, y, zu, zl, tu, tl = state
+        gx, Px = g(x), kkt.Px(x)
+        zc = zu - zl
+        ATy, CTz = A.T @ y, kkt.CTz(zc[:m])
+        ray = ATy + CTz + zc[m:]  # Aᵀy + Gᵀz
+        r_d = Px + q + ray
+        Ax = A @ x
+        r_e = Ax - b
+        r_u = jnp.where(up, gx + tu - hi0, 0)
+        r_l = jnp.where(dn, gx - tl - lo0, 0)
+        pres = jnp.maximum(inf_norm(r_e), jnp.maximum(inf_norm(r_u), inf_norm(r_l)))
+        dres = inf_norm(r_d)
+        gap = jnp.sum(tu * zu) + jnp.sum(tl * zl)
+        obj = 0.5 * x @ Px + q @ x + obj0
+        # dual residual relative to the size of its terms (as OSQP does)
+        d_scale = jnp.maximum(
+            jnp.maximum(q_scale, inf_norm(Px)),
+            jnp.maximum(inf_norm(ATy), jnp.maximum(inf_norm(CTz), inf_norm(zc[m:]))),
+        )
+        d_ok = dres <= tol * d_scale
+        converged = (pres <= tol) & d_ok & (gap <= tol * jnp.maximum(eps, jnp.abs(obj)))
+        # primal infeasibility: a dual ray, Aᵀy + Gᵀz ≈ 0, z ≥ 0, bᵀy + hᵀz < 0
+        z_norm = jnp.maximum(inf_norm(y), jnp.maximum(jnp.max(zu), jnp.max(zl)))
+        support = b @ y + hi0 @ zu - lo0 @ zl
+        p_inf = (pres > tol) & (inf_norm(ray) <= tol_inf * z_norm) & (support < -tol_inf * z_norm)
+        # dual infeasibility: a primal ray, Px ≈ 0, Ax ≈ 0, Gx ≤ 0 on the finite sides, qᵀx < 0
+        x_norm = inf_norm(x)
+        rise = jnp.maximum(
+            jnp.max(jnp.where(up, gx, -jnp.inf), initial=-jnp.inf),
+            jnp.max(jnp.where(dn, -gx, -jnp.inf), initial=-jnp.inf),
+        )
+        d_inf = (
+            ~d_ok
+            & (inf_norm(Px) <= tol_inf * x_norm)
+            & (inf_norm(Ax) <= tol_inf * x_norm)
+            & (rise <= tol_inf * x_norm)
+            & (q @ x < -tol_inf * x_norm)
+        )
+        status = jnp.where(
+            converged,
+            Status.SOLVED,
+            jnp.where(p_inf, Status.PRIMAL_INFEASIBLE, jnp.where(d_inf, Status.DUAL_INFEASIBLE, Status.MAX_ITER)),
+        ).astype(jnp.int32)
+        return dict(r_d=r_d, r_e=r_e, r_u=r_u, r_l=r_l, gap=gap, status=status)
+
+    def max_step(v, dv, mask):
+        ratio = jnp.where(mask & (dv < 0), -v / jnp.where(dv < 0, dv, -1), jnp.inf)
+        return jnp.min(ratio, initial=jnp.inf)
+
+    def newton(state, res, solve, rc_u, rc_l):
+        """Newton step for residuals res and complementarity targets rc (Z dt + T dz = rc)."""
+        x, y, zu, zl, tu, tl = state
+        r_d, r_e, r_u, r_l = res["r_d"], res["r_e"], res["r_u"], res["r_l"]
+        w = jnp.where(up, (rc_u + zu * r_u) / tu, 0) - jnp.where(dn, (rc_l - zl * r_l) / tl, 0)
+        dx, dy, dg = solve(-r_d, w, -r_e)
+        dtu = jnp.where(up, -r_u - dg, 0)
+        dtl = jnp.where(dn, r_l + dg, 0)
+        dzu = jnp.where(up, (rc_u - zu * dtu) / tu, 0)
+        dzl = jnp.where(dn, (rc_l - zl * dtl) / tl, 0)
+        alpha = jnp.minimum(
+            jnp.minimum(max_step(tu, dtu, up), max_step(tl, dtl, dn)),
+            jnp.minimum(max_step(zu, dzu, up), max_step(zl, dzl, dn)),
+        )
+        return (dx, dy, dzu, dzl, dtu, dtl), alpha
+
+    def body(carry):
+        state, res, it, _ = carry
+        x, y, zu, zl, tu, tl = state
+        solve = factor(jnp.where(up, zu / tu, 0) + jnp.where(dn, zl / tl, 0))
+        mu = res["gap"] / n_act
+        # predictor (affine scaling), then Mehrotra's centring σ = (μ_aff / μ)³
+        (_, _, dzu, dzl, dtu, dtl), a_aff = newton(state, res, solve, -tu * zu, -tl * zl)
+        a_aff = jnp.minimum(1.0, a_aff)
+        mu_aff = (
+            jnp.sum((tu + a_aff * dtu) * (zu + a_aff * dzu))
+            + jnp.sum((tl + a_aff * dtl) * (zl + a_aff * dzl))
+        ) / n_act
+        sigma = jnp.clip(mu_aff / jnp.maximum(mu, jnp.finfo(dtype).tiny), 0, 1) ** 3
+        # corrector: centring plus the second-order term of the complementarity
+        rc_u = jnp.where(up, -tu * zu + sigma * mu - dtu * dzu, 0)
+        rc_l = jnp.where(dn, -tl * zl + sigma * mu - dtl * dzl, 0)
+        step, a_max = newton(state, res, solve, rc_u, rc_l)
+        alpha = jnp.minimum(1.0, _STEP_FRACTION * a_max)
+        new = tuple(v + alpha * dv for v, dv in zip(state, step))
+        new_res = residuals(new)
+        # a non-finite step is discarded (NaN or inf anywhere makes a sum non-finite)
+        finite = jnp.isfinite(sum(jnp.sum(v) for v in new) + jnp.sum(new_res["r_d"]))
+        status = jnp.where(finite, new_res["status"], Status.NUMERICAL_ERROR).astype(jnp.int32)
+        state = jax.tree_util.tree_map(lambda u, v: jnp.where(finite, u, v), new, state)
+        res = jax.tree_util.tree_map(lambda u, v: jnp.where(finite, u, v), new_res, res)
+        res["status"] = status
+        # (finished lanes of a vmapped batch are held by while_loop's own batching rule)
+        return state, res, it + 1, status != Status.MAX_ITER
+
+    def cond(carry):
+        _, _, it, done = carry
+        return (~done) & (it < max_iter)
+
+    # starting point: x minimises ½xᵀ(P + GᵀG)x + qᵀx on Ax = b (cold) or is x0 (warm);
+    # slacks at least θ, multipliers θ²/t
+    if x0 is None:
+        x, _, _ = factor(up.astype(dtype) + dn.astype(dtype))(-q, jnp.zeros_like(lo), b)
+        theta = _THETA_COLD
+    else:
+        x = x0
+        theta = _THETA_WARM
+    gx = g(x)
+    tu = jnp.where(up, jnp.maximum(hi0 - gx, theta), 1)
+    tl = jnp.where(dn, jnp.maximum(gx - lo0, theta), 1)
+    zu = jnp.where(up, theta**2 / tu, 0)
+    zl = jnp.where(dn, theta**2 / tl, 0)
+    state = (x, jnp.zeros(b.shape, dtype), zu, zl, tu, tl)
+    res = residuals(state)
+    carry = (state, res, jnp.int32(0), res["status"] != Status.MAX_ITER)
+    state, res, it, _ = jax.lax.while_loop(cond, body, carry)
+    x, y, zu, zl, _, _ = state
+    return x, y, zu, zl, it, res["status"]
+
+
+def _rows_residual(kkt, q, A, b, lo, hi, x, y, zu, zl):
+    """(primal violation, dual residual, ½xᵀPx + qᵀx) of x and its multipliers."""
+    m = lo.shape[0] - q.shape[0]
+    gx = jnp.concatenate([kkt.Cx(x), x])
+    viol = jnp.concatenate(
+        [jnp.abs(A @ x - b), jnp.maximum(gx - hi, 0), jnp.maximum(lo - gx, 0)]
+    )
+    zc = zu - zl
+    r_d = kkt.Px(x) + q + A.T @ y + kkt.CTz(zc[:m]) + zc[m:]
+    obj = 0.5 * x @ kkt.Px(x) + q @ x
+    return jnp.max(viol, initial=0.0), jnp.max(jnp.abs(r_d), initial=0.0), obj
+
+
+def _valid_bounds(lo, hi):
+    """No NaN, lower never +inf, upper never −inf."""
+    return ~jnp.any(jnp.isnan(lo) | jnp.isnan(hi) | (lo == jnp.inf) | (hi == -jnp.inf))
+
+
+def _all_finite(*arrays):
+    return jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in arrays]))
+
+
+def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend, dense, obj0=0.0):
+    """Run a backend on a sanitised single problem and assemble the outputs.
+
+    ok: input valid; infeasible: some lower bound exceeds its upper bound. Lanes that
+    are not (ok & ~infeasible) are solved on a trivial stand-in problem and reported by
+    status, with x = 0.
+    """
+    run = ok & ~infeasible
+    q_s = jnp.where(run, q, 0)
+    b_s = jnp.where(run, b, 0)
+    lo_s = jnp.where(run, lo, -jnp.inf)
+    hi_s = jnp.where(run, hi, jnp.inf)
+    x0_s = None if x0 is None else jnp.where(run, x0, 0)
+    A_s = jnp.where(run, A, 0)
+    if backend == "ipm":
+        x, y, zu, zl, it, status = _ipm(
+            kkt, q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter, jnp.where(run, obj0, 0)
+        )
+    elif backend == "jaxopt_osqp":
+        x, y, zu, zl, it, status = _box_osqp(
+            dense(), q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter
+        )
+    else:
+        raise ValueError(f"unknown QP backend {backend!r}; use 'ipm' or 'jaxopt_osqp'")
+    x = jnp.where(run, x, 0)
+    y = jnp.where(run, y, 0)
+    zu, zl = jnp.where(run, zu, 0), jnp.where(run, zl, 0)
+    pres, dres, obj = _rows_residual(kkt, q_s, A_s, b_s, lo_s, hi_s, x, y, zu, zl)
+    status = jnp.where(
+        ~ok, Status.NON_FINITE_INPUT, jnp.where(infeasible, Status.PRIMAL_INFEASIBLE, status)
+    ).astype(jnp.int32)
+    it = jnp.where(run, it, 0).astype(jnp.int32)
+    zero = lambda v: jnp.where(run, v, 0)  # noqa: E731
+    return x, y, zu - zl, status, it, zero(pres), zero(dres), zero(obj)
+
+
+def _box_osqp(dense, q, A, b, lo, hi, x0, tol, max_iter):
+    """jaxopt BoxOSQP on rows [A; C; I] with bounds [b; l; lb] ≤ · ≤ [b; u; ub]."""
+    from jaxopt import BoxOSQP  # lazy: jaxopt is optional at import time
+
+    P, C = dense
+    N, p = q.shape[0], b.shape[0]
+    M = jnp.concatenate([A, C, jnp.eye(N, dtype=q.dtype)])
+    l_box, u_box = jnp.concatenate([b, lo]), jnp.concatenate([b, hi])
+    solver = BoxOSQP(tol=tol, maxiter=max_iter, check_primal_dual_infeasability=True, jit=True)
+    init = None if x0 is None else solver.init_params(x0, (P, q), M, (l_box, u_box))
+    sol, state = solver.run(init, params_obj=(P, q), params_eq=M, params_ineq=(l_box, u_box))
+    x, y_all = sol.primal[0], sol.dual_eq
+    status = jnp.select(
+        [state.status == BoxOSQP.SOLVED, state.status == BoxOSQP.PRIMAL_INFEASIBLE,
+         state.status == BoxOSQP.DUAL_INFEASIBLE],
+        [Status.SOLVED, Status.PRIMAL_INFEASIBLE, Status.DUAL_INFEASIBLE],
+        Status.MAX_ITER,
+    )
+    finite = jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(y_all))
+    status = jnp.where(finite, status, Status.NUMERICAL_ERROR)
+    x, y_all = jnp.where(finite, x, 0), jnp.where(finite, y_all, 0)
+    z = y_all[p:]
+    return x, y_all[:p], jnp.maximum(z, 0), jnp.maximum(-z, 0), state.iter_num, status
+
+
+def _options(dtype, tol, max_iter, backend, chunk):
+    """Resolve the defaults of tol, max_iter and chunk (see ``solve_qp``)."""
+    if chunk == "auto":
+        chunk = _CPU_CHUNK if jax.default_backend() == "cpu" else None
+    if tol is None:
+        tol = default_tolerance(dtype) if backend == "ipm" else 1e-3
+    if max_iter is None:
+        max_iter = 50 if backend == "ipm" else 4000
+    return tol, max_iter, chunk
+
+
+def _vectorise(fn, args, core_ndims, chunk):
+    """Apply single-problem fn over the broadcast leading axes of args.
+
+    args: tuple of arrays (or None, passed through); core_ndims: their unbatched ranks.
+    chunk: if set, the flattened batch runs as a sequence of vmapped chunks of this
+    size (``lax.map(batch_size=chunk)``): each chunk stops at its own slowest problem.
+    """
+    batch = jnp.broadcast_shapes(
+        *[a.shape[: a.ndim - k] for a, k in zip(args, core_ndims) if a is not None]
+    )
+    if not batch:
+        return fn(*args)
+    size = math.prod(batch)
+    flat = tuple(
+        None if a is None else jnp.broadcast_to(a, batch + a.shape[a.ndim - k :]).reshape(
+            (size,) + a.shape[a.ndim - k :]
+        )
+        for a, k in zip(args, core_ndims)
+    )
+    if chunk is None or size <= chunk:
+        out = jax.vmap(fn)(*flat)
+    else:
+        out = jax.lax.map(lambda a: fn(*a), flat, batch_size=chunk)
+    return jax.tree_util.tree_map(lambda o: o.reshape(batch + o.shape[1:]), out)
+
+
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk"))
+def solve_qp(
+    P, q, A, b, C, l, u, lb, ub, x0=None, *, tol=None, max_iter=None, backend: Backend = "ipm",
+    chunk="auto",
+) -> QPResult:
+    """Solve min ½xᵀPx + qᵀx s.t. Ax = b, l ≤ Cx ≤ u, lb ≤ x ≤ ub (see module docstring).
+
+    Args:
+      P: (*B, n, n) symmetric PSD. q: (*B, n). A: (*B, p, n), b: (*B, p) (p may be 0).
+      C: (*B, m, n), l, u: (*B, m) (m may be 0). lb, ub: (*B, n). l, u, lb, ub may be ±inf.
+      x0: optional (*B, n) warm start (e.g. the previous solution); None starts cold.
+      tol: stopping tolerance (default ``default_tolerance(dtype)`` for "ipm", 1e-3 for
+        "jaxopt_osqp"). max_iter: iteration cap (default 50 for "ipm", 4000 for OSQP).
+      backend: "ipm" (this module's interior-point method) or "jaxopt_osqp" (BoxOSQP).
+      chunk: the flattened batch is solved in vmapped chunks of this size, one after the
+        other (each stops at its own slowest problem and stays in cache); None vmaps the
+        whole batch at once. "auto": 16 on CPU, None on GPU (measured, docs/qp.md).
+
+    The batch axes *B of all arguments broadcast together. The dtype is that of the
+    inputs (float64 or float32). Returns a ``QPResult``.
+    """
+    dtype = jnp.result_type(P, q, A, b, C, l, u, lb, ub)
+    cast = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    P, q, A, b, C, l, u, lb, ub = map(cast, (P, q, A, b, C, l, u, lb, ub))
+    x0 = None if x0 is None else cast(x0)
+    tol, max_iter, chunk = _options(dtype, tol, max_iter, backend, chunk)
+
+    def one(P, q, A, b, C, l, u, lb, ub, x0):
+        lo, hi = jnp.concatenate([l, lb]), jnp.concatenate([u, ub])
+        ok = _all_finite(P, q, A, b, C) & _valid_bounds(lo, hi)
+        if x0 is not None:
+            ok = ok & _all_finite(x0)
+        infeasible = jnp.any(lo > hi)
+        n = q.shape[0]
+        eye = jnp.eye(n, dtype=dtype)
+        P_s, C_s = jnp.where(ok, P, eye), jnp.where(ok, C, 0)
+        kkt = _Dense(P_s, C_s)
+        x, y, zc, status, it, pres, dres, obj = _solve_rows(
+            kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend,
+            lambda: (P_s, C_s),
+        )
+        m = l.shape[0]
+        return QPResult(x, status, it, pres, dres, obj, y, zc[:m], zc[m:])
+
+    return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk)
+
+
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk"))
+def solve_posture_qp(
+    J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq, x0=None, *,
+    tol=None, max_iter=None, backend: Backend = "ipm", chunk="auto",
+) -> PostureQPResult:
+    """Solve the posture QP (6) with costs (7), VFI rows with slacks, bounds (13), equality (12).
+
+        min ‖J q̇ + e‖² + λ²‖q̇‖² + α²‖s‖²
+        s.t. W q̇ ≤ w + s,  0 ≤ s ≤ s_max,  q̇_min ≤ q̇ ≤ q̇_max,  a_eq q̇ = b_eq.
+
+    Args:
+      J: (*B, k, n) task Jacobian; e: (*B, k) the scaled task error (η_o · task value), so
+        the task term is ‖J q̇ + e‖² (Ψ of §4). lam, alpha: (*B,) damping λ and slack
+        weight α of (7) (α may be 0).
+      W: (*B, m, n), w: (*B, m): the VFI rows W q̇ ≤ w + s (eqs. 8–17 in the form
+        J_d q̇ ≤ −η_d(d̃ + b_d) + s). s_max: (*B, m), the slack caps of (13); rows with
+        s_max ≤ 0 are hard (s = 0). A padded row is W = 0, w = large, s_max = 0.
+      qd_min, qd_max: (*B, n) the velocity bounds of (13), ±inf allowed.
+      a_eq: (*B, p, n), b_eq: (*B, p): equalities, e.g. (12) as p = 1 with
+        a_eq = [vec4(r), 0, …], b_eq = 0.
+      x0: optional (*B, n + m) warm start [q̇; s] (e.g. the previous step's solution).
+      tol, max_iter, backend, chunk: as in ``solve_qp``. The "jaxopt_osqp" backend solves the
+        same QP in (q̇, s) with dense matrices.
+
+    Returns a ``PostureQPResult``. Units are those of the inputs (q̇ in the units of q per s).
+    """
+    dtype = jnp.result_type(J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq)
+    cast = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    args = tuple(map(cast, (J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq)))
+    x0 = None if x0 is None else cast(x0)
+    tol, max_iter, chunk = _options(dtype, tol, max_iter, backend, chunk)
+
+    def one(J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq, x0):
+        n, m = J.shape[-1], W.shape[0]
+        ok = (
+            _all_finite(J, e, lam, alpha, W, a_eq, b_eq)
+            & _valid_bounds(qd_min, qd_max)
+            & _valid_bounds(jnp.zeros_like(w), w)
+            & ~jnp.any(jnp.isnan(s_max))
+        )
+        if x0 is not None:
+            ok = ok & _all_finite(x0)
+        soft = (s_max > 0).astype(dtype)
+        J_s, W_s = jnp.where(ok, J, 0), jnp.where(ok, W, 0)
+        lam_s, alpha_s = jnp.where(ok, lam, 1), jnp.where(ok, alpha, 1)
+        # the QP in x = (q̇, s) is half the cost (7) less ½‖e‖²:
+        # P = blockdiag(JᵀJ + λ²I, α²I), q = (Jᵀe, 0)
+        H = J_s.T @ J_s + lam_s**2 * jnp.eye(n, dtype=dtype)
+        p_s = jnp.where(soft > 0, alpha_s**2, 1)
+        kkt = _Posture(H, p_s, W_s, soft)
+        q = jnp.concatenate([J_s.T @ jnp.where(ok, e, 0), jnp.zeros((m,), dtype)])
+        A = jnp.concatenate([a_eq, jnp.zeros((a_eq.shape[0], m), dtype)], axis=1)
+        s_lo = jnp.where(soft > 0, 0, -jnp.inf)
+        s_hi = jnp.where(soft > 0, s_max, jnp.inf)
+        lo = jnp.concatenate([jnp.full((m,), -jnp.inf, dtype), qd_min, s_lo])
+        hi = jnp.concatenate([w, qd_max, s_hi])
+        infeasible = jnp.any(qd_min > qd_max)
+        if x0 is not None:
+            x0 = x0 * jnp.concatenate([jnp.ones((n,), dtype), soft])  # hard slacks are 0
+
+        def dense():
+            P = jnp.zeros((n + m, n + m), dtype).at[:n, :n].set(H)
+            P = P.at[n:, n:].set(jnp.diag(p_s))
+            return P, jnp.concatenate([W_s, -jnp.diag(soft)], axis=1)
+
+        x, _, _, status, it, pres, dres, obj = _solve_rows(
+            kkt, q, A, b_eq, lo, hi, x0, ok, infeasible, tol, max_iter, backend, dense,
+            0.5 * jnp.where(ok, e @ e, 0),
+        )
+        x = jnp.concatenate([x[:n], x[n:] * soft])  # hard-row slacks are exactly 0
+        cost = 2 * obj + jnp.where(ok & ~infeasible, e @ e, 0)
+        return PostureQPResult(x[:n], x[n:], status, it, pres, dres, cost)
+
+    return _vectorise(one, args + (x0,), (2, 1, 0, 0, 2, 1, 1, 1, 1, 2, 1, 1), chunk)

@@ -1,0 +1,115 @@
+"""Random posture-like QPs and a NumPy reference solve, shared by tests/test_qp.py and
+scripts/bench_qp.py (NumPy only; the reference needs the test extra, qpsolvers).
+
+The family mimics the posture generator's QP (paper eqs. 6, 7, 12, 13): n = 25 velocities,
+m VFI rows of which the first ``n_soft`` may carry a slack. A soft row violated at q̇ = 0 by
+its tightened bound (w < 0) gets s_max = −w, so q̇ = 0 with the slack at its bound is
+feasible, as the paper's construction guarantees (§3); the other rows have w ≥ 0 (some hard
+rows exactly 0, q̇ = 0 on the boundary) and s_max = 0. Velocity bounds straddle 0 (some exactly 0, a joint
+at its limit); the equality is (12) with a random unit quaternion. The task scale spans five
+decades, so the optimum's active set ranges from a few constraints to a degenerate vertex.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def random_posture_qps(rng, batch, n=25, m=64, n_soft=48, k=6):
+    """A dict of ``solve_posture_qp`` arguments (float64 NumPy), each with leading (batch,).
+
+    Keys: J (B, k, n), e (B, k), lam (B,), alpha (B,), W (B, m, n), w (B, m), s_max (B, m),
+    qd_min, qd_max (B, n), a_eq (B, 1, n), b_eq (B, 1).
+    """
+    J = rng.normal(size=(batch, k, n))
+    e = rng.normal(size=(batch, k)) * 10.0 ** rng.uniform(-3, 1.5, size=(batch, 1))
+    lam = 10.0 ** rng.uniform(-2, 0, size=batch)
+    alpha = 10.0 ** rng.uniform(-1, 1, size=batch)
+    W = rng.normal(size=(batch, m, n))
+    soft = np.arange(m) < n_soft
+    # per problem: the share of soft rows violated at q̇ = 0, of hard rows tight at q̇ = 0
+    # and of velocity bounds at 0 (so active sets range from a few rows to a vertex)
+    share = rng.uniform(size=(batch, 1, 1)) * np.array([[[0.9], [0.4], [0.2]]])
+    w_free = rng.uniform(0, 0.5, size=(batch, m))  # q̇ = 0 strictly inside
+    violated = rng.uniform(size=(batch, m)) < share[:, 0]
+    w_soft = np.where(violated, -rng.uniform(0, 0.1, size=(batch, m)), w_free)
+    w_hard = w_free * (rng.uniform(size=(batch, m)) >= share[:, 1])
+    w = np.where(soft, w_soft, w_hard)
+    s_max = np.where(soft, np.maximum(-w_soft, 0.0), 0.0)
+    qd_max = rng.uniform(0.05, 2, size=(batch, n)) * (rng.uniform(size=(batch, n)) >= share[:, 2])
+    qd_min = -rng.uniform(0.05, 2, size=(batch, n)) * (rng.uniform(size=(batch, n)) >= share[:, 2])
+    r = rng.normal(size=(batch, 4))
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    a_eq = np.zeros((batch, 1, n))
+    a_eq[:, 0, :4] = r
+    return dict(J=J, e=e, lam=lam, alpha=alpha, W=W, w=w, s_max=s_max, qd_min=qd_min,
+                qd_max=qd_max, a_eq=a_eq, b_eq=np.zeros((batch, 1)))
+
+
+def take(problems, i):
+    """Problem i of a batch dict (or a slice of it)."""
+    return {key: v[i] for key, v in problems.items()}
+
+
+def posture_cost(p, qd, s):
+    """‖J q̇ + e‖² + λ²‖q̇‖² + α²‖s‖² of one problem p (eq. 6–7)."""
+    return float(np.sum((p["J"] @ qd + p["e"]) ** 2) + p["lam"] ** 2 * qd @ qd
+                 + p["alpha"] ** 2 * s @ s)
+
+
+def posture_violation(p, qd, s):
+    """Max violation of W q̇ ≤ w + s, 0 ≤ s ≤ s_max, bounds (13), equality (12)."""
+    parts = [p["W"] @ qd - s - p["w"], -s, s - np.maximum(p["s_max"], 0), p["qd_min"] - qd,
+             qd - p["qd_max"], np.abs(p["a_eq"] @ qd - p["b_eq"])]
+    return float(max(np.max(np.maximum(v, 0), initial=0.0) for v in parts))
+
+
+def posture_dense(p):
+    """One posture problem as (P, q, G, h, A, b, lb, ub) in x = (q̇, s_soft), the hard-row
+    slacks dropped (qpsolvers form: ½xᵀPx + qᵀx, Gx ≤ h, Ax = b, lb ≤ x ≤ ub); also E with
+    s = E x[n:]."""
+    J, W, s_max = p["J"], p["W"], p["s_max"]
+    n, m = J.shape[1], W.shape[0]
+    soft = np.flatnonzero(s_max > 0)
+    E = np.zeros((m, soft.size))
+    E[soft, np.arange(soft.size)] = 1
+    N = n + soft.size
+    P = np.zeros((N, N))
+    P[:n, :n] = 2 * (J.T @ J + p["lam"] ** 2 * np.eye(n))
+    P[n:, n:] = 2 * p["alpha"] ** 2 * np.eye(soft.size)
+    q = np.concatenate([2 * J.T @ p["e"], np.zeros(soft.size)])
+    G = np.concatenate([W, -E], axis=1)
+    A = np.concatenate([p["a_eq"], np.zeros((p["a_eq"].shape[0], soft.size))], axis=1)
+    lb = np.concatenate([p["qd_min"], np.zeros(soft.size)])
+    ub = np.concatenate([p["qd_max"], s_max[soft]])
+    return P, q, G, p["w"], A, p["b_eq"], lb, ub, E
+
+
+def reference_posture(p, feas_tol=1e-10):
+    """Reference optimum of one posture problem: (q̇, s, cost, solver name).
+
+    Tries quadprog (dual active set, exact), then DAQP and Clarabel at tight tolerances,
+    keeping the cheapest solution that violates nothing by more than feas_tol. Raises if
+    none qualifies (a reference failure must not pass silently)."""
+    import qpsolvers
+
+    P, q, G, h, A, b, lb, ub, E = posture_dense(p)
+    n = p["J"].shape[1]
+    best = None
+    for solver, opts in [
+        ("quadprog", {}),
+        ("daqp", dict(primal_tol=1e-12, dual_tol=1e-12)),
+        ("clarabel", dict(tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)),
+    ]:
+        x = qpsolvers.solve_qp(P, q, G, h, A, b, lb, ub, solver=solver, **opts)
+        if x is None:
+            continue
+        qd, s = x[:n], E @ x[n:]
+        cost = posture_cost(p, qd, s)
+        if posture_violation(p, qd, s) <= feas_tol and (best is None or cost < best[2]):
+            best = (qd, s, cost, solver)
+        if best is not None and solver == "quadprog":
+            break
+    if best is None:
+        raise RuntimeError("no reference solver solved the problem")
+    return best
