@@ -236,3 +236,33 @@ def placement(p_F, J_F, contact_plane, h, eta, b, mask=True) -> Rows:
     plane (the surface shifted by the foot radius)."""
     d, J = geometry.point_plane(p_F, J_F, contact_plane)
     return keep_in((d**2 - h**2)[None], (2.0 * d * J)[None], eta, sq_buffer_in(h, b), jnp.atleast_1d(mask))
+
+
+# ---------------------------------------------------------------------------------
+# First-order-effective forms of (11) and (17)
+# ---------------------------------------------------------------------------------
+# A squared distance has a zero gradient at its centre: at a stance point (11) and on the
+# contact plane (17) the rows read 0·q̇ ≤ c and do not restrain the step at all, so a
+# contact foot follows the torso until the check fails and τ backs off (the paper's
+# drift correction (19) and small τ only soften this). The forms below bound the same
+# quantities with linear distances, whose gradients never vanish.
+
+
+def no_sliding_box(feet, J_feet, targets, in_contact, r_sphere, eta, b) -> Rows:
+    """(11) as a cube: |(p_i − p_{d_i})_k| ≤ R_sphere/√3 for k = x, y, z — the cube
+    inscribed in the no-sliding sphere, so it implies (11). 6 rows per foot."""
+    half = r_sphere / jnp.sqrt(3.0)
+    axes = jnp.concatenate([jnp.eye(3), -jnp.eye(3)]).astype(feet.dtype)  # (6, 3)
+    d = jnp.einsum("kj,fj->fk", axes, feet - targets) - half  # (F, 6)
+    J = jnp.einsum("kj,fjn->fkn", axes, J_feet)
+    mask = jnp.repeat(in_contact, 6)
+    return keep_in(d.reshape(-1), J.reshape(-1, J.shape[-1]), eta, b, mask)
+
+
+def placement_slab(p_F, J_F, contact_plane, h, eta, b, mask=True) -> Rows:
+    """(17) as the equivalent slab −h ≤ d(p_F, π_con) ≤ h: the same set as
+    D(p_F, π_con) ≤ h², written as two linear keep-in rows."""
+    d, J = geometry.point_plane(p_F, J_F, contact_plane)
+    dd = jnp.stack([d - h, -d - h])
+    JJ = jnp.stack([J, -J])
+    return keep_in(dd, JJ, eta, b, jnp.broadcast_to(mask, (2,)))

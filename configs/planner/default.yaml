@@ -1,0 +1,48 @@
+# Planner and posture-generator parameters (vfi_jax.posture.PostureParams).
+#
+# Units: m, rad, s. The paper (Derwent et al.) leaves every value below open; each was
+# chosen by the measured sweep in docs/posture.md (scripts/sweep_posture.py), on the
+# flat-ground and wall calls of tests/test_posture.py.
+
+posture:
+  eta_d: 4.0            # VFI gain η_d (1/s): max approach rate per metre of distance
+  b_d: 0.001            # buffer b_d (m) inflating every restricted zone (§3)
+  d_safe: 0.005         # clearance of robot bodies (trunk corners, link capsules) from faces (m)
+  r_sphere: 0.004       # R_sphere of (11): a contact foot stays this close to its stance point (m)
+  foot_clearance: 0.01  # extra distance between two foot spheres in (9) (m)
+  balance_margin: 0.005 # the CoM is kept this far inside the support polygon (m)
+  tilt_max: 0.35        # max angle of each torso axis from the guide's orientation (14) (rad)
+  tilt_buffer: 0.01     # buffer of (14) (rad)
+  contact_height: 0.004 # h of (17): a placed foot centre lies within h of the contact plane (m)
+  tau_max: 0.1          # integration step τ_max (s)
+  tau_min: 0.02         # τ_min: no valid step down to here fails the call (s)
+  delta_tau: 0.02       # back-off Δτ (s)
+  tau_eta: 0.5          # η_o = τ_η / τ (so η_o τ = τ_η ≤ 1)
+  lam: 0.05             # damping λ of (7)
+  alpha: 10.0           # slack weight α of (7)
+  beta: 1.0             # β of U_F (distance to the guide path)
+  gamma: 0.5            # γ of U_F (progress along the guide path)
+  lift_steps: 60        # evaluation limits: accepted steps per stage
+  transition_steps: 150
+  place_steps: 150
+  max_attempts: 800     # QP (6) solves per call, accepted or backed off
+  place_tol: 1.0e-7     # a placement step that lowers U_F by less than this (m²) "stalls"
+  place_stall: 5        # consecutive stalled steps that end placement
+  trajectory_length: 400  # samples kept per call
+  contact_rows: linear  # linear: (11) as the inscribed cube, (17) as a slab; squared: as printed
+  blocking:             # §4.3: a foot may not cross in front of its blocking foot
+    L1: null
+    L2: L1
+    L3: L2
+    R1: null
+    R2: R1
+    R3: R2
+
+support:
+  n_directions: 16        # first-round LP directions; the polygon has twice as many vertices
+  n_generators: 8         # edges of the inscribed friction pyramid per contact
+  max_normal_force: 1.0   # per-foot normal force cap (× m g); bounds chimney stances
+  box: 5.0                # half-size of the square that bounds every LP (m)
+
+qp:
+  backend: ipm            # ipm (vfi_jax.qp) or jaxopt_osqp (jaxopt BoxOSQP)

@@ -1,0 +1,138 @@
+"""The posture generator end to end (paper §3–5.1) on ``scenes.wall_scene``: flat ground
+with a wall beside the robot and a patch out of reach. All calls share one compiled ``expand``
+(same padded shapes), and every trajectory sample is checked against the constraints by
+recomputing them from the kinematics."""
+
+from __future__ import annotations
+
+import numpy as np
+import jax
+import jax.numpy as jnp
+import pytest
+
+from vfi_jax import environment as envm
+from vfi_jax import posture as pm
+from vfi_jax import scenes, support
+from vfi_jax.robot import forward_kinematics
+
+PARAMS = pm.PostureParams()
+PROBLEM, Q0, STANCE = scenes.wall_scene(PARAMS)
+ROBOT = PROBLEM.robot
+FLOOR, WALL, FAR, WALL_Y = scenes.FLOOR, scenes.WALL, scenes.FAR, scenes.WALL_Y
+# L2 already lifted: without L1 too, the CoM at the origin lies on the R1–L3 diagonal, so
+# lifting L1 needs the lifting stage
+FOUR_LEGS = pm.Stance(STANCE.feet, STANCE.normals, STANCE.in_contact.at[1].set(False), STANCE.surface)
+CALLS = [(f, FLOOR, STANCE) for f in range(6)] + [(0, WALL, STANCE), (3, FAR, STANCE), (0, FLOOR, FOUR_LEGS)]
+
+
+def _batch(calls):
+    B = len(calls)
+    q = jnp.tile(Q0, (B, 1))
+    st = jax.tree.map(lambda *a: jnp.stack(a), *[c[2] for c in calls])
+    feet = jnp.array([c[0] for c in calls])
+    surf = jnp.array([c[1] for c in calls])
+    return q, st, feet, surf
+
+
+@pytest.fixture(scope="module")
+def results():
+    return pm.expand(PROBLEM, *_batch(CALLS))
+
+
+def _take(res, i):
+    return jax.tree.map(lambda a: a[i], res)
+
+
+def _check_trajectory(res, foot, surface, stance=STANCE):
+    """Every sample: other feet within R_sphere of their stance points, CoM in the right
+    support polygon, no primitive through a face, joint limits, unit quaternion."""
+    env = PROBLEM.env
+    T = int(res.length)
+    traj = np.asarray(res.trajectory[:T])
+    stage = np.asarray(res.trajectory_stage[:T])
+    kin = jax.vmap(lambda q: forward_kinematics(ROBOT, q))(jnp.asarray(traj))
+    feet = np.asarray(kin.feet)
+    others = [k for k in range(6) if k != foot and bool(stance.in_contact[k])]
+    drift = np.linalg.norm(feet[:, others] - np.asarray(stance.feet)[others], axis=-1)
+    assert drift.max() <= PARAMS.r_sphere + 1e-9, drift.max()
+    # CoM inside Π_with while the FOI carries load (lifting), Π_without afterwards
+    contact = np.asarray(STANCE.feet) - ROBOT.foot_radius[:, None] * np.asarray(STANCE.normals)
+    mu = jnp.ones(6)
+    with_ = support.support_polygon(jnp.asarray(contact), stance.normals, stance.in_contact, mu, PARAMS.support)
+    without = support.support_polygon(
+        jnp.asarray(contact), stance.normals, stance.in_contact.at[foot].set(False), mu, PARAMS.support
+    )
+    m_with = np.asarray(support.com_margin(with_, kin.com))
+    m_without = np.asarray(support.com_margin(without, kin.com))
+    margin = np.where(stage == pm.LIFT, m_with, m_without)
+    assert margin[1:].max() <= 1e-9
+    # no collision point or foot through a face (feet may sink R_sphere, their tolerance)
+    for k, face in enumerate(np.asarray(env.obstacles[: int(env.obstacle_mask.sum())])):
+        n, d = face[1:4], face[4]
+        pts = np.asarray(kin.points) @ n - d - np.asarray(ROBOT.point_radius)
+        assert pts.min() >= -PARAMS.r_sphere - 1e-9, (k, pts.min())
+    lo, hi = np.asarray(ROBOT.joint_lower), np.asarray(ROBOT.joint_upper)
+    assert np.all(traj[:, 7:] >= lo - 1e-12) and np.all(traj[:, 7:] <= hi + 1e-12)
+    np.testing.assert_allclose(np.linalg.norm(traj[:, :4], axis=-1), 1.0, atol=1e-12)
+    return feet
+
+
+@pytest.mark.parametrize("foot", range(6))
+def test_each_foot_lifts_and_places_forward_on_flat_ground(results, foot):
+    res = _take(results, foot)
+    assert pm.PostureStatus(int(res.status)) == pm.PostureStatus.SUCCESS
+    feet = _check_trajectory(res, foot, FLOOR)
+    placed = np.asarray(res.stance.feet[foot])
+    start = np.asarray(STANCE.feet[foot])
+    assert placed[0] - start[0] > 0.05, "the foot moves forward along its guide"
+    # on the floor (centre one radius up, within the contact height), inside the patch
+    assert abs(placed[2] - ROBOT.foot_radius[foot]) < 1e-12
+    assert abs(feet[-1, foot, 2] - ROBOT.foot_radius[foot]) <= PARAMS.contact_height + 1e-12
+    assert bool(envm.inside_surface(PROBLEM.env, FLOOR, jnp.asarray(placed)))
+    assert int(res.stance.surface[foot]) == FLOOR
+    np.testing.assert_allclose(res.q, res.trajectory[int(res.length) - 1])
+
+
+def test_foot_placed_on_a_wall_beside_the_robot(results):
+    res = _take(results, 6)
+    assert pm.PostureStatus(int(res.status)) == pm.PostureStatus.SUCCESS, pm.PostureStatus(int(res.status))
+    _check_trajectory(res, 0, WALL)
+    placed = np.asarray(res.stance.feet[0])
+    assert abs(placed[1] - (WALL_Y - ROBOT.foot_radius[0])) < 1e-12
+    np.testing.assert_allclose(res.stance.normals[0], [0, -1.0, 0])
+    assert bool(envm.inside_surface(PROBLEM.env, WALL, jnp.asarray(placed)))
+    assert int(res.stance.surface[0]) == WALL
+
+
+def test_lifting_stage_moves_the_com_before_the_foot_leaves(results):
+    res = _take(results, 8)
+    assert pm.PostureStatus(int(res.status)) == pm.PostureStatus.SUCCESS, pm.PostureStatus(int(res.status))
+    steps = np.asarray(res.stage_steps)
+    assert steps[pm.LIFT] > 0, "the lifting stage ran"
+    _check_trajectory(res, 0, FLOOR, FOUR_LEGS)
+    stage = np.asarray(res.trajectory_stage[: int(res.length)])
+    assert np.all(np.diff(stage[1:]) >= 0), "stages run in order"
+
+
+def test_unreachable_surface_fails_with_a_status(results):
+    res = _take(results, 7)
+    status = pm.PostureStatus(int(res.status))
+    assert status != pm.PostureStatus.SUCCESS and status != pm.PostureStatus.RUNNING
+    assert not bool(res.success)
+    assert int(res.stance.surface[3]) == FLOOR, "a failed call leaves the stance unchanged"
+    np.testing.assert_array_equal(res.stance.feet, STANCE.feet)
+    assert int(res.qp_solves) <= 2 * PARAMS.max_attempts
+    assert np.all(np.isfinite(np.asarray(res.trajectory)))
+
+
+def test_expand_equals_single_calls(results):
+    """A batch of one gives the same statuses, counters and (to round-off) the same
+    motion: XLA evaluates batched and unbatched kernels in a different order, and the
+    last bits are carried through a few hundred QPs (seen: 2e-12 m)."""
+    for i in (1, 7):
+        single = _take(pm.expand(PROBLEM, *_batch([CALLS[i]])), 0)
+        batch = _take(results, i)
+        for name in ("status", "length", "stage", "qp_solves", "backoffs", "stage_steps"):
+            np.testing.assert_array_equal(getattr(single, name), getattr(batch, name), err_msg=name)
+        for a, b in zip(jax.tree.leaves(single), jax.tree.leaves(batch)):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
