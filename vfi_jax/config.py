@@ -27,6 +27,7 @@ YAML details: the loader is PyYAML's safe loader with two fixes: numbers such as
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import re
 from dataclasses import dataclass
@@ -329,6 +330,16 @@ def _construct_mapping(loader, node, deep=False):
 
 
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def packaged(*parts):
+    """A built-in configuration file, e.g. ``packaged("robots", "corin.yaml")``: from the
+    installed package (``vfi_jax.configs``, mapped from the repository's ``configs/``), or
+    from ``configs/`` beside the package when running from an uninstalled checkout."""
+    try:
+        return importlib.resources.files("vfi_jax.configs").joinpath(*parts)
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent.joinpath("configs", *parts)
 
 
 def load_yaml(path) -> Any:

@@ -25,7 +25,6 @@ a failed call holds the motion up to the failure with ``success = False``.
 from __future__ import annotations
 
 import enum
-import importlib.resources
 from dataclasses import dataclass, field
 
 import jax
@@ -42,7 +41,7 @@ from vfi_jax.robot import POS, ROT, Robot, integrate_configuration, kinematics_a
 from vfi_jax.support import SupportParams, com_margin, support_polygon
 
 LIFT, TRANSITION, PLACE = 0, 1, 2
-DEFAULT_PLANNER = importlib.resources.files("vfi_jax.configs") / "planner" / "default.yaml"
+DEFAULT_PLANNER = cfg.packaged("planner", "default.yaml")
 
 
 class PostureStatus(enum.IntEnum):

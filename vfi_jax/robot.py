@@ -33,7 +33,6 @@ velocity ω as variable, vec4(ṙ) = ½ R(r) [0; ω] (``dq.haminus4``), so the �
 
 from __future__ import annotations
 
-import importlib.resources
 from dataclasses import dataclass, field
 
 import jax
@@ -51,9 +50,10 @@ from vfi_jax.config import (
     Table,
     Vector,
     load,
+    packaged,
 )
 
-DEFAULT_ROBOT = importlib.resources.files("vfi_jax.configs") / "robots" / "corin.yaml"
+DEFAULT_ROBOT = packaged("robots", "corin.yaml")
 
 ROT = slice(0, 4)
 POS = slice(4, 7)
