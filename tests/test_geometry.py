@@ -47,7 +47,7 @@ def _data(rng):
     return pts, wpts, dirs, wdirs, J3, J8
 
 
-def _check(ours, ref_d, ref_J):
+def _assert_matches(ours, ref_d, ref_J):
     d, J = ours
     np.testing.assert_allclose(d, ref_d, atol=TOL, rtol=TOL)
     np.testing.assert_allclose(J, ref_J, atol=1e-11, rtol=1e-11)
@@ -60,7 +60,7 @@ def test_point_point_against_dqrobotics(rng):
         DQ_Kinematics.point_to_point_distance_jacobian(_jac4(j), _point(a), _point(b))[0]
         for a, b, j in zip(t, p, J3)
     ]
-    _check(geometry.point_point_sq(t, J3, p), ref_d, ref_J)
+    _assert_matches(geometry.point_point_sq(t, J3, p), ref_d, ref_J)
 
 
 def test_point_line_against_dqrobotics(rng):
@@ -71,7 +71,7 @@ def test_point_line_against_dqrobotics(rng):
         DQ_Kinematics.point_to_line_distance_jacobian(_jac4(j), _point(a), _d(l))[0]
         for a, l, j in zip(t, lines, J3)
     ]
-    _check(geometry.point_line_sq(t, J3, lines), ref_d, ref_J)
+    _assert_matches(geometry.point_line_sq(t, J3, lines), ref_d, ref_J)
 
 
 def test_point_plane_against_dqrobotics(rng):
@@ -82,7 +82,7 @@ def test_point_plane_against_dqrobotics(rng):
         DQ_Kinematics.point_to_plane_distance_jacobian(_jac4(j), _point(a), _d(pl))[0]
         for a, pl, j in zip(t, planes, J3)
     ]
-    _check(geometry.point_plane(t, J3, planes), ref_d, ref_J)
+    _assert_matches(geometry.point_plane(t, J3, planes), ref_d, ref_J)
 
 
 def test_plane_point_against_dqrobotics(rng):
@@ -92,7 +92,7 @@ def test_plane_point_against_dqrobotics(rng):
     ref_J = [
         DQ_Kinematics.plane_to_point_distance_jacobian(j, _point(b))[0] for b, j in zip(p, J8)
     ]
-    _check(geometry.plane_point(planes, J8, p), ref_d, ref_J)
+    _assert_matches(geometry.plane_point(planes, J8, p), ref_d, ref_J)
 
 
 def test_line_point_against_dqrobotics(rng):
@@ -103,7 +103,7 @@ def test_line_point_against_dqrobotics(rng):
         DQ_Kinematics.line_to_point_distance_jacobian(j, _d(l), _point(b))[0]
         for b, l, j in zip(p, lines, J8)
     ]
-    _check(geometry.line_point_sq(lines, J8, p), ref_d, ref_J)
+    _assert_matches(geometry.line_point_sq(lines, J8, p), ref_d, ref_J)
 
 
 def test_line_line_angle_against_dqrobotics(rng):
@@ -114,7 +114,7 @@ def test_line_line_angle_against_dqrobotics(rng):
     ref_J = [
         DQ_Kinematics.line_to_line_angle_jacobian(j, _d(a), _d(b))[0] for a, b, j in zip(lr, lw, J8)
     ]
-    _check(geometry.line_line_angle(lr, J8, lw), 2.0 - 2.0 * np.cos(phi), ref_J)
+    _assert_matches(geometry.line_line_angle(lr, J8, lw), 2.0 - 2.0 * np.cos(phi), ref_J)
 
 
 def test_segment_plane_is_two_point_plane_rows(rng):

@@ -26,7 +26,7 @@ from vfi_jax.robot import (
 FIELDS = [f.name for f in dataclasses.fields(Kinematics)]
 
 
-def _close(actual, desired, atol, name=""):
+def _assert_close(actual, desired, atol, name=""):
     np.testing.assert_allclose(actual, desired, atol=atol, rtol=0, err_msg=name)
 
 
@@ -105,7 +105,7 @@ def test_sign_conventions(robot, fk):
     yaw = np.concatenate([yaw, -yaw])
     for k in range(6):
         reach = np.asarray(straight.feet[k] - dq.translation(straight.joints[k, 0]))
-        _close(reach, 0.344 * np.array([np.cos(yaw[k]), np.sin(yaw[k]), 0.0]), 1e-15)
+        _assert_close(reach, 0.344 * np.array([np.cos(yaw[k]), np.sin(yaw[k]), 0.0]), 1e-15)
 
 
 def test_home_configuration(robot, fk):
@@ -134,14 +134,14 @@ def test_links_and_primitives_follow_bodies(robot, fk, qs):
     np.testing.assert_allclose(lengths, np.broadcast_to([0.06, 0.15, 0.134], (6, 3)), atol=1e-14)
     for leg in range(6):
         foot = robot.point_names.index(f"{robot.leg_names[leg]}_foot")
-        _close(kin.points[foot], kin.feet[leg], 1e-15)
+        _assert_close(kin.points[foot], kin.feet[leg], 1e-15)
         for i, kind in enumerate(("coxa", "femur", "tibia")):
             s = robot.segment_names.index(f"{robot.leg_names[leg]}_{kind}_link")
             np.testing.assert_allclose(kin.segments[s], kin.links[leg, i], atol=1e-15)
     # Torso corners: the 8 points of the trunk box, rigidly attached to the torso.
     corners = np.asarray(kin.points[:8])
     local = np.asarray(dq.rotate(dq.qconj(q[:4]), corners - np.asarray(q[4:7])))
-    _close(np.abs(local), np.broadcast_to([0.115, 0.09, 0.035], (8, 3)), 1e-14)
+    _assert_close(np.abs(local), np.broadcast_to([0.115, 0.09, 0.035], (8, 3)), 1e-14)
 
 
 def _tangent(r, v):
@@ -181,7 +181,7 @@ def test_jacobians_equal_dense_autodiff(robot, fk_jac, qs):
     dense = jax.jit(jax.vmap(jax.jacfwd(lambda qi: forward_kinematics(robot, qi))))(qs)
     _, jac = fk_jac(qs)
     for name in FIELDS:
-        _close(getattr(jac, name), getattr(dense, name), 1e-14, name)
+        _assert_close(getattr(jac, name), getattr(dense, name), 1e-14, name)
 
 
 def test_quaternion_columns_are_ambient_partials(fk_jac, qs):
@@ -220,10 +220,10 @@ def test_batched_equals_loop(robot, fk, fk_jac, qs):
         for name in FIELDS:
             ref, dref = np.asarray(getattr(kin1, name)), np.asarray(getattr(jac1, name))
             for got in (kin, kin_b, vm):
-                _close(getattr(got, name)[i], ref, 1e-15, name)
-            _close(getattr(jac, name)[i], dref, 1e-15, name)
+                _assert_close(getattr(got, name)[i], ref, 1e-15, name)
+            _assert_close(getattr(jac, name)[i], dref, 1e-15, name)
             if i < 4:
-                _close(getattr(kin2, name)[i // 2, i % 2], ref, 1e-15, name)
+                _assert_close(getattr(kin2, name)[i // 2, i % 2], ref, 1e-15, name)
 
 
 def test_vmap_over_robots(robot):
@@ -232,7 +232,7 @@ def test_vmap_over_robots(robot):
     robots = jax.tree.map(lambda a, b: jnp.stack([a, b]), robot, longer)
     q = home_configuration(robot)
     feet = jax.jit(jax.vmap(lambda rb: forward_kinematics(rb, q).feet))(robots)
-    _close(feet[0], jax.jit(lambda q: forward_kinematics(robot, q).feet)(q), 1e-15)
+    _assert_close(feet[0], jax.jit(lambda q: forward_kinematics(robot, q).feet)(q), 1e-15)
     np.testing.assert_allclose(feet[1], forward_kinematics(longer, q).feet, atol=1e-15)
     assert not np.allclose(feet[0], feet[1])
 
