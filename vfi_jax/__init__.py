@@ -10,3 +10,16 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 __version__ = "0.1.0"
+
+_LAZY = {"plan": ("vfi_jax.planner", "plan"), "Plan": ("vfi_jax.planner", "Plan"),
+         "load_plan": ("vfi_jax.io", "load_plan"), "save_plan": ("vfi_jax.io", "save_plan"),
+         "load_scenario": ("vfi_jax.scenario", "load_scenario")}
+
+
+def __getattr__(name):  # the library API, imported on first use (keeps `import vfi_jax` light)
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'vfi_jax' has no attribute {name!r}")

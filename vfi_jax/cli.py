@@ -14,6 +14,7 @@ from pathlib import Path
 from vfi_jax.config import ConfigError
 
 EXIT_BAD_INPUT = 2
+EXIT_PLAN_FAILED = 1
 
 
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
@@ -30,6 +31,66 @@ def _cmd_export_mjcf(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from vfi_jax.scenario import builtin_scenarios, load_scenario
+
+    for name in builtin_scenarios():
+        sc = load_scenario(name)
+        first = sc.description.split(". ")[0].rstrip(".")
+        print(f"{name:18s} {first}.")
+    return 0
+
+
+class _Progress:
+    """A progress bar on stderr: the fraction of the start potential Φ₀ removed so far."""
+
+    def __init__(self, enabled: bool):
+        self.bar = None
+        self.enabled = enabled
+
+    def __call__(self, info: dict):
+        if not self.enabled:
+            return
+        from tqdm import tqdm
+
+        if self.bar is None:
+            self.bar = tqdm(total=1000, desc="planning", unit="‰", file=sys.stderr,
+                            bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
+        done = 1.0 - info["potential"] / max(info["root_potential"], 1e-12)
+        self.bar.n = int(1000 * min(max(done, 0.0), 1.0))
+        self.bar.set_postfix_str(f"step {info['step']} {info['move'].lower()} Φ={info['potential']:.3f} m "
+                                 f"calls {info['posture_calls']} {info['elapsed_s']:.0f} s")
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from vfi_jax.io import save_plan
+    from vfi_jax.plot import plot_plan
+    from vfi_jax.planner import plan
+    from vfi_jax.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    out = Path(args.out)
+    progress = _Progress(not args.quiet)
+    try:
+        result = plan(sc, seed=args.seed, horizon=args.horizon, progress=progress)
+    finally:
+        progress.close()
+    files = {} if args.no_figure else {"plan.png": lambda p: plot_plan(result, sc, p)}
+    save_plan(result, out, files)
+    m = result.meta
+    print(f"{m['scenario']} (seed {m['seed']}, horizon {m['horizon']}): {m['status']}")
+    print(f"  steps {m['n_steps']} ({m['n_sidesteps']} sidesteps, {m['n_backups']} back-ups), "
+          f"stance changes {m['n_stance_changes']}, goal error {m['final_goal_error']:.3f} m")
+    print(f"  planning {m['planning_time_s']:.1f} s (compile {m['compile_time_s']:.1f} s), "
+          f"posture calls {m['n_posture_calls']}, QP solves {m['n_qp_solves']}")
+    print(f"  wrote {out / 'plan.npz'}, {out / 'plan.json'}" + ("" if args.no_figure else f", {out / 'plan.png'}"))
+    return 0 if result.reached_goal else EXIT_PLAN_FAILED
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vfi-jax", description="Multi-contact posture generation with vector-field inequalities."
@@ -40,6 +101,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("robot", nargs="?", help="robot YAML (default: the built-in Corin model)")
     p.add_argument("-o", "--output", default="corin.xml", help="output MJCF path")
     p.set_defaults(func=_cmd_export_mjcf)
+
+    p = sub.add_parser("plan", help="plan a scenario with RHCP; writes plan.npz, plan.json, plan.png")
+    p.add_argument("scenario", nargs="?", default="flat_ground",
+                   help="built-in scenario name (see `vfi-jax scenarios`) or a scenario YAML (default: flat_ground)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the start-pose draw (default 0)")
+    p.add_argument("--horizon", type=int, choices=range(1, 5), default=None, metavar="K",
+                   help="RHCP horizon 1-4 (default: the scenario's)")
+    p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--no-figure", action="store_true", help="skip plan.png")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_plan)
+
+    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p.set_defaults(func=_cmd_scenarios)
     return parser
 
 

@@ -73,7 +73,7 @@ class PostureParams:
     balance_margin: float = 5e-3  # CoM kept this far inside the support polygon (m)
     tilt_max: float = 0.35  # maximum torso tilt from the guide's orientation (rad)
     tilt_buffer: float = 0.01  # (rad)
-    contact_height: float = 4e-3  # h of (17): the placed foot centre within h of π_con (m)
+    contact_height: float = 2e-3  # h of (17): the placed foot centre within h of π_con (m); ≤ R_sphere/√3 (see load)
     tau_max: float = 0.1  # (s)
     tau_min: float = 0.02  # (s)
     delta_tau: float = 0.02  # (s)
@@ -585,6 +585,13 @@ def posture_params_from_dict(data: dict, leg_names, source="<dict>") -> PostureP
     if backend is not None:
         post["qp_backend"] = backend
     params = PostureParams(**post, support=SupportParams(**sup))
+    # the witness must be a valid start for the next call, whose no-sliding rows (11)
+    # centre the placed foot on its projection onto π_con: so h must fit inside them
+    h_max = params.r_sphere / 3**0.5 if params.contact_rows == "linear" else params.r_sphere
+    if params.contact_height > h_max:
+        raise cfg.ConfigError(source, "posture.contact_height",
+                              f"expected ≤ {h_max:.6g} m (R_sphere{'/√3' if params.contact_rows == 'linear' else ''}, "
+                              f"so a placed foot satisfies (11) of the next call), got {params.contact_height}")
     if params.tau_min > params.tau_max:
         raise cfg.ConfigError(source, "posture.tau_min", f"expected τ_min ≤ τ_max = {params.tau_max}, got {params.tau_min}")
     return params

@@ -13,7 +13,8 @@ posture:
   balance_margin: 0.005 # the CoM is kept this far inside the support polygon (m)
   tilt_max: 0.35        # max angle of each torso axis from the guide's orientation (14) (rad)
   tilt_buffer: 0.01     # buffer of (14) (rad)
-  contact_height: 0.004 # h of (17): a placed foot centre lies within h of the contact plane (m)
+  contact_height: 0.002 # h of (17): a placed foot centre lies within h of the contact plane (m);
+                        # ≤ r_sphere/√3, so the witness satisfies the next call's (11)
   tau_max: 0.1          # integration step τ_max (s)
   tau_min: 0.02         # τ_min: no valid step down to here fails the call (s)
   delta_tau: 0.02       # back-off Δτ (s)
