@@ -77,3 +77,40 @@ def test_console_script(tmp_path, bad_yaml):
     assert bad.returncode == 2
     assert "legs.L1.dh.a: expected 3 finite numbers, got 2" in bad.stderr
     assert not (tmp_path / "x.xml").exists()
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["plan", "moon_walk"], "unknown scenario 'moon_walk'"),
+        (["plan", "missing/scenario.yaml"], "No such file"),
+        (["plan", "{bad}"], "planner: expected"),
+        (["plan", "{offstart}"], "start: foot L1"),
+    ],
+)
+def test_plan_bad_input(tmp_path, capsys, argv, words):
+    """Bad scenarios exit 2 with the file and key named, and write nothing."""
+    import yaml
+
+    from vfi_jax.scenario import _resolve
+
+    flat = yaml.safe_load(_resolve("flat_ground", "scenarios").read_text())
+    bad = dict(flat, planner=3)
+    off = dict(flat, start=dict(flat["start"], xy=[0.0, 0.9]))
+    files = {"{bad}": bad, "{offstart}": off}
+    for key, data in files.items():
+        (tmp_path / f"{key[1:-1]}.yaml").write_text(yaml.safe_dump(data))
+    argv = [str(tmp_path / f"{a[1:-1]}.yaml") if a in files else a for a in argv]
+    out = tmp_path / "out"
+    assert main(argv + ["--out", str(out), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "vfi-jax: error:" in err and words in err, err
+    assert not out.exists()
+
+
+def test_scenarios_lists_the_builtins(capsys):
+    from vfi_jax.scenario import builtin_scenarios
+
+    assert main(["scenarios"]) == 0
+    text = capsys.readouterr().out
+    assert [line.split()[0] for line in text.splitlines()] == builtin_scenarios()

@@ -150,15 +150,16 @@ def builtin_scenarios() -> list[str]:
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
 
 
-def _resolve(name_or_path, kind: str):
-    """A built-in config name (``configs/<kind>/<name>.yaml``) or a path."""
+def _resolve(name_or_path, kind: str, source: str | None = None, key: str = ""):
+    """A built-in config name (``configs/<kind>/<name>.yaml``) or a path; an unknown name
+    raises ``ConfigError`` naming ``source`` and ``key`` (where the name was given)."""
     s = str(name_or_path)
     if s.endswith((".yaml", ".yml")) or "/" in s or Path(s).exists():
         return Path(s)
     path = cfg.packaged(kind, s + ".yaml")
     if not path.is_file():
         known = sorted(p.name[:-5] for p in cfg.packaged(kind).iterdir() if p.name.endswith(".yaml"))
-        raise cfg.ConfigError(s, "", f"unknown {kind[:-1]} {s!r} (built-in: {', '.join(known)})")
+        raise cfg.ConfigError(source or s, key, f"unknown {kind.rstrip('s')} {s!r} (built-in: {', '.join(known)})")
     return path
 
 
@@ -244,8 +245,8 @@ def load_scenario(name_or_path=DEFAULT_SCENARIO) -> Scenario:
     path = _resolve(name_or_path, "scenarios")
     source = str(path)
     d = cfg.load(path, SCENARIO_SCHEMA)
-    robot = load_robot(_resolve(d["robot"], "robots"))
-    params = pm.load_posture_params(_resolve(d["planner"], "planner"), robot.leg_names)
+    robot = load_robot(_resolve(d["robot"], "robots", source, "robot"))
+    params = pm.load_posture_params(_resolve(d["planner"], "planner", source, "planner"), robot.leg_names)
     surfaces = tuple(_surface(n, s, d["friction"], source) for n, s in d["surfaces"].items())
     faces = []
     for n, b in d["obstacles"]["boxes"].items():

@@ -7,6 +7,9 @@ description: >
 friction: 0.7
 surfaces:
   floor: {centre: [0.3, 0.0, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.8, 0.5]}
+obstacles:
+  faces:
+    ground: {normal: [0, 0, 1], point: [0, 0, 0]}   # the body stays above the floor (8)
 start:
   xy: [0.0, 0.0]
   yaw: 0.0

@@ -1,0 +1,37 @@
+# Chimney walking: the floor is absent for 0.5 m between two opposite walls.
+#
+# Top view:   y = +0.36  ====================== wall_left (face −y)
+#             floor_start |  NO FLOOR (0.3 < x < 0.8)  | floor_end
+#             y = −0.36  ====================== wall_right (face +y)
+#
+# Over the missing stretch the robot must hold itself between the walls: feet pressing
+# on both walls, friction carrying the weight (μ = 1.0), a per-foot normal-force cap
+# (planner support.max_normal_force) bounding the support region of opposing contacts.
+name: chimney_walking
+description: >
+  A chimney 0.72 m wide whose floor is missing for 0.5 m: the robot walks suspended
+  between the two walls (μ = 1.0) to the floor beyond.
+friction: 1.0
+surfaces:
+  floor_start: {centre: [-0.1, 0.0, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.4, 0.34]}
+  floor_end: {centre: [1.2, 0.0, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.4, 0.34]}
+  wall_left: {centre: [0.55, 0.36, 0.14], normal: [0, -1, 0], u_axis: [1, 0, 0], half_extents: [0.75, 0.11]}
+  wall_right: {centre: [0.55, -0.36, 0.14], normal: [0, 1, 0], u_axis: [1, 0, 0], half_extents: [0.75, 0.11]}
+obstacles:
+  boxes:
+    floor_start_box: {lower: [-1.0, -0.36, -0.5], upper: [0.3, 0.36, 0.0]}
+    floor_end_box: {lower: [0.8, -0.36, -0.5], upper: [2.0, 0.36, 0.0]}
+    wall_left_box: {lower: [-1.0, 0.36, -0.5], upper: [2.0, 0.8, 0.6]}
+    wall_right_box: {lower: [-1.0, -0.8, -0.5], upper: [2.0, -0.36, 0.6]}
+start:
+  xy: [0.0, 0.0]
+  yaw: 0.0
+  std: {xy: 0.01, yaw: 0.02}
+goal:
+  torso: [1.05, 0.0, 0.0997]
+  tolerance: 0.06
+guide:
+  torso: [[0.0, 0.0, 0.0997], [0.3, 0.0, 0.12], [0.8, 0.0, 0.12], [1.05, 0.0, 0.0997]]
+search:
+  horizon: 1
+  max_steps: 120

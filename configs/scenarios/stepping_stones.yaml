@@ -1,0 +1,41 @@
+# Stepping stones: small square stones (0.14 m) with 6 cm gaps between them.
+#
+# Top view:          stone stone stone
+#      start floor                          end floor
+#                    stone stone stone
+#     x ≤ 0.36       x = 0.46, 0.66, 0.86 (centres), y = ±0.27     x ≥ 0.96
+#
+# Each stone is a bounded patch (Π_bound from its four edges); between them there is no
+# floor, so every foot must land on a stone inside its boundary. The stones are boxes
+# 0.3 m tall, so legs are kept off their sides.
+name: stepping_stones
+description: >
+  Two rows of small 0.14 m stones with 6 cm gaps between the start and end floors: the
+  feet must land inside the stones' boundaries; the torso ends 0.6 m ahead.
+friction: 0.7
+surfaces:
+  start: {centre: [-0.07, 0.0, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.43, 0.42]}
+  L_a: {centre: [0.46, 0.27, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.07, 0.07]}
+  L_b: {centre: [0.66, 0.27, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.07, 0.07]}
+  L_c: {centre: [0.86, 0.27, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.07, 0.07]}
+  R_a: {centre: [0.46, -0.27, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.07, 0.07]}
+  R_b: {centre: [0.66, -0.27, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.07, 0.07]}
+  R_c: {centre: [0.86, -0.27, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.07, 0.07]}
+  end: {centre: [1.36, 0.0, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.4, 0.42]}
+obstacles:
+  faces:
+    # the stones' tops and the floors at z = 0 are one plane: the body stays above it
+    # (the feet are guided onto the patches; a 0.3 m drop between them is free space)
+    ground: {normal: [0, 0, 1], point: [0, 0, 0]}
+start:
+  xy: [0.0, 0.0]
+  yaw: 0.0
+  std: {xy: 0.01, yaw: 0.02}
+goal:
+  torso: [0.6, 0.0, 0.0997]
+  tolerance: 0.06
+guide:
+  torso: [[0.0, 0.0, 0.0997], [0.6, 0.0, 0.0997]]
+search:
+  horizon: 1
+  max_steps: 80

@@ -1,0 +1,42 @@
+# Wall walking: a narrow passage beside a wall whose floor ends on the wall side.
+#
+# Layout (metres; x forward, y left, z up; top view):
+#
+#      y = 0.36  ============================= wall (face −y), contact patch z 0.03–0.20
+#                floor_start  |   PIT (no floor) between y = 0.12 and the wall
+#      y = 0.12               +-----------------------------------------
+#                floor_start  |   floor_right
+#               x = -0.5     x = 0.35                                 x = 1.3
+#
+# Once the left feet pass x = 0.35 there is no floor under them: they must go onto the
+# wall while the right feet stay on floor_right. The pit's edge is a ledge — non-convex
+# free space — so the floors are boxes whose faces activate one another (the
+# configuration-dependent plane selection Π_obj(q) of §4.1): a leg above the pit is held
+# off the pit's side walls, a leg above a floor off its top.
+name: wall_walking
+description: >
+  A passage beside a wall where the floor ends on the wall side after 0.35 m: the left
+  feet must walk on the wall (μ = 0.9) while the right feet stay on the floor. The ledge
+  of the pit is non-convex free space handled by configuration-dependent plane selection.
+friction: 0.9
+surfaces:
+  floor_start: {centre: [-0.075, 0.0, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.425, 0.34]}
+  floor_right: {centre: [0.825, -0.19, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.475, 0.29]}
+  wall: {centre: [0.55, 0.36, 0.115], normal: [0, -1, 0], u_axis: [1, 0, 0], half_extents: [0.75, 0.085]}
+obstacles:
+  boxes:
+    floor_start_box: {lower: [-1.0, -1.0, -0.5], upper: [0.35, 0.36, 0.0]}
+    floor_right_box: {lower: [0.35, -1.0, -0.5], upper: [2.0, 0.12, 0.0]}
+    wall_box: {lower: [-1.0, 0.36, -0.5], upper: [2.0, 0.8, 0.6]}
+start:
+  xy: [0.0, 0.0]
+  yaw: 0.0
+  std: {xy: 0.01, yaw: 0.02}
+goal:
+  torso: [0.5, 0.0, 0.0997]
+  tolerance: 0.06
+guide:
+  torso: [[0.0, 0.0, 0.0997], [0.5, 0.0, 0.0997]]
+search:
+  horizon: 1
+  max_steps: 60

@@ -1,0 +1,158 @@
+"""RHCP end to end on the built-in scenarios (small settings), and the saved plan checked
+for self-consistency with code that shares nothing with the planner: contact feet within
+R_sphere of their stance points between lift and placement, contact points on their
+surfaces inside the boundaries, and the CoM balanced at every sample by an independent
+equilibrium LP (scipy HiGHS). All plans of one scenario share one compiled ``expand``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from vfi_jax import cli
+from vfi_jax import io as pio
+from vfi_jax import scenario as scm
+from vfi_jax.environment import boundary_planes
+from vfi_jax.planner import Move, PlanStatus, plan
+
+K = 8  # friction-pyramid edges, the library's documented convention (docs/posture.md)
+
+
+@pytest.fixture(scope="module")
+def flat():
+    sc = scm.load_scenario("flat_ground")
+    return sc, plan(sc, seed=0)
+
+
+def _balanced(com_xy, points, normals, mu, cap):
+    """Is there a force distribution in the linearised friction cones (each foot's normal
+    force ≤ cap · m g) that holds the robot with its CoM at com_xy? (m g = 1)"""
+    cols = []
+    for p, n, m in zip(points, normals, mu):
+        h = np.array([0, 0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0, 0])
+        t1 = np.cross(h, n)
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)
+        for k in range(K):
+            g = n + m * (np.cos(2 * np.pi * k / K) * t1 + np.sin(2 * np.pi * k / K) * t2)
+            cols.append(np.r_[g, np.cross(p, g)])
+    W = np.array(cols).T
+    # Σ f = ẑ and Σ p × f = −c × (−ẑ) = (c_y, −c_x, 0): forces and moments balance gravity
+    b = np.array([0, 0, 1.0, com_xy[1], -com_xy[0], 0.0])
+    A_ub = np.kron(np.eye(len(points)), np.ones(K)) if np.isfinite(cap) else None
+    b_ub = np.full(len(points), cap) if np.isfinite(cap) else None
+    r = linprog(np.zeros(W.shape[1]), A_ub=A_ub, b_ub=b_ub, A_eq=W, b_eq=b, bounds=(0, None), method="highs")
+    return r.status == 0
+
+
+def check_plan(sc, p):
+    """The self-consistency checks of the issue, on a Plan (raises AssertionError)."""
+    r_sphere = p.meta["sliding_radius"]
+    radius = np.asarray(sc.robot.foot_radius)
+    cap = sc.params.support.max_normal_force
+    K_steps = len(p.witness_q)
+    assert p.q.shape == (len(p.step), 25) and p.stance_points.shape == (K_steps + 1, 6, 3)
+    centres = p.stance_points + radius[None, :, None] * p.stance_normals
+    for k in range(K_steps):
+        moving = p.foot_of_interest[k]
+        # the stance whose FOI location holds while lifting: the start of a forward step,
+        # the end of a back-up (a retraced step runs its lifting stage last)
+        before = k if p.move[k] != Move.BACKUP else k + 1
+        rows = np.where(p.step == k)[0]
+        rows = rows[rows > 0]
+        # (a) contact feet stay within R_sphere of their stance points
+        fixed = [f for f in range(6) if f != moving and p.stance_in_contact[before, f]]
+        drift = np.linalg.norm(p.foot_positions[rows][:, fixed] - centres[before, fixed], axis=-1)
+        assert drift.max() <= r_sphere + 1e-9, (k, drift.max())
+        # the stance changes only at the moving foot
+        others = [f for f in range(6) if f != moving]
+        np.testing.assert_allclose(p.stance_points[k + 1, others], p.stance_points[k, others], atol=1e-12)
+        # (c) CoM balanced at every sample: all contacts while lifting, without the FOI after
+        mu = np.array([sc.surfaces[s].friction for s in p.stance_surface[before]])
+        for i in rows[:: max(1, len(rows) // 25)]:
+            with_foi = p.stage[i] == 0
+            use = [f for f in range(6) if p.stance_in_contact[before, f] and (with_foi or f != moving)]
+            assert _balanced(p.com[i, :2], p.stance_points[before, use], p.stance_normals[before, use], mu[use], cap), (k, i)
+    # (b) contact points on their surfaces, inside the boundaries
+    for k in range(K_steps + 1):
+        for f in range(6):
+            if not p.stance_in_contact[k, f]:
+                continue
+            s = sc.surfaces[p.stance_surface[k, f]]
+            np.testing.assert_allclose(p.stance_normals[k, f], s.normal, atol=1e-12)
+            assert abs((p.stance_points[k, f] - s.vertices[0]) @ s.normal) <= 1e-9
+            bn, bp = boundary_planes(s)
+            assert np.all(np.einsum("kj,kj->k", bn, p.stance_points[k, f] - bp) <= 1e-9)
+    lo, hi = np.asarray(sc.robot.joint_lower), np.asarray(sc.robot.joint_upper)
+    assert np.all(p.q[:, 7:] >= lo - 1e-12) and np.all(p.q[:, 7:] <= hi + 1e-12)
+    np.testing.assert_allclose(np.linalg.norm(p.q[:, :4], axis=-1), 1.0, atol=1e-12)
+
+
+def test_flat_ground_reaches_the_goal(flat):
+    sc, p = flat
+    assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
+    assert p.meta["final_goal_error"] <= sc.goal_tolerance
+    assert p.meta["n_stance_changes"] == 2 * len(p.witness_q) > 0
+    assert p.meta["n_posture_calls"] > 0 and p.meta["n_qp_solves"] > p.meta["n_posture_calls"]
+    assert p.meta["mass"] == pytest.approx(float(np.sum(sc.robot.body_mass)))
+
+
+def test_flat_ground_plan_is_self_consistent(flat):
+    check_plan(*flat)
+
+
+def test_self_consistency_check_catches_a_moved_foot(flat):
+    sc, p = flat
+    bad = dict(p.__dict__)
+    fp = p.foot_positions.copy()
+    k = len(p.step) // 2
+    fp[k, (p.foot_of_interest[p.step[k]] + 1) % 6] += [0.05, 0, 0]
+    bad["foot_positions"] = fp
+    with pytest.raises(AssertionError):
+        check_plan(sc, type(p)(**bad))
+
+
+def test_same_seed_same_plan(flat):
+    sc, p = flat
+    again = plan(sc, seed=0)
+    for name in p.ARRAYS:
+        np.testing.assert_array_equal(getattr(again, name), getattr(p, name), err_msg=name)
+
+
+def test_saved_plan_round_trips(flat, tmp_path):
+    _, p = flat
+    pio.save_plan(p, tmp_path)
+    back = pio.load_plan(tmp_path / "plan.npz")
+    for name in p.ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(p, name), err_msg=name)
+    assert back.meta["status"] == p.meta["status"] and back.meta["friction"] == p.meta["friction"]
+    for key in ("scenario", "seed", "horizon", "status", "reached_goal", "n_stance_changes", "planning_time_s",
+                "n_posture_calls", "n_qp_solves", "friction", "sliding_radius", "mass", "versions", "device"):
+        assert key in back.meta, key
+
+
+def test_cli_plan_writes_all_files(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = cli.main(["plan", "--seed", "0", "--out", str(out), "-q"])
+    assert rc == 0
+    for name in ("plan.npz", "plan.json", "plan.png"):
+        assert (out / name).stat().st_size > 1000, name
+    text = capsys.readouterr().out
+    assert "REACHED_GOAL" in text and "stance changes" in text and "QP solves" in text
+    assert not [f for f in out.iterdir() if f.name.startswith(".plan-")]
+
+
+def test_unreachable_goal_is_a_failed_plan(tmp_path):
+    import yaml
+
+    d = yaml.safe_load(scm._resolve("flat_ground", "scenarios").read_text())
+    d["goal"]["torso"] = [3.0, 0.0, 0.0997]  # beyond the floor's end
+    d["search"]["max_steps"] = 3
+    path = tmp_path / "far.yaml"
+    path.write_text(yaml.safe_dump(d))
+    out = tmp_path / "run"
+    rc = cli.main(["plan", str(path), "--out", str(out), "-q", "--no-figure"])
+    assert rc == cli.EXIT_PLAN_FAILED
+    back = pio.load_plan(out)
+    assert not back.reached_goal and back.meta["status"] in ("STEP_LIMIT", "NO_PROGRESS", "DEAD_END")

@@ -1,0 +1,106 @@
+"""Scenario files: every built-in scenario loads, starts with its feet on surfaces and has
+guides on surfaces; the start draws are reproducible; bad files give ConfigErrors that
+name the file and key."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from vfi_jax import config as cfg
+from vfi_jax import scenario as scm
+from vfi_jax.environment import boundary_planes
+from vfi_jax.robot import forward_kinematics
+
+EXPECTED = {"flat_ground", "chimney_walking", "wall_walking", "chimney_climbing", "stepping_stones", "gap_crossing"}
+
+
+def _on_a_surface(sc, p, radius, tol):
+    """Whether foot centre p (3,) rests on some patch: one radius off its plane (± tol),
+    inside its boundary."""
+    for s in sc.surfaces:
+        d = (p - s.vertices[0]) @ s.normal - radius
+        c = p - (d + radius) * s.normal
+        bn, bp = boundary_planes(s)
+        if abs(d) <= tol and np.all(np.einsum("kj,kj->k", bn, c - bp) <= 1e-9):
+            return True
+    return False
+
+
+def test_builtin_list():
+    assert set(scm.builtin_scenarios()) == EXPECTED
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_builtin_scenario_is_consistent(name):
+    sc = scm.load_scenario(name)
+    assert sc.name == name and sc.description
+    r = float(sc.robot.foot_radius[0])
+    for seed in range(5):
+        q = scm.start_configuration(sc, seed)
+        st = scm.start_stance(sc, q)
+        feet = np.asarray(forward_kinematics(sc.robot, q).feet)
+        np.testing.assert_allclose(np.asarray(st.feet), feet, atol=sc.params.contact_height)
+        assert all(_on_a_surface(sc, p, r, sc.params.contact_height) for p in feet)
+    # every generated (or given) foot waypoint lies on a patch, one radius off it
+    nf = np.asarray(sc.guide.n_feet_waypoints)
+    for f in range(6):
+        for p in np.asarray(sc.guide.feet[f])[: nf[f]]:
+            assert _on_a_surface(sc, p, r, 1e-9), (name, f, p)
+
+
+def test_start_draws_are_reproducible():
+    sc = scm.load_scenario("flat_ground")
+    a, b, c = (scm.start_configuration(sc, s) for s in (3, 3, 4))
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+    draws = np.stack([scm.start_configuration(sc, s)[4:6] for s in range(400)])
+    # xy ~ N(0, std²): the sample std within 15 % of the configured one
+    assert abs(draws.std() / sc.start_std_xy - 1) < 0.15
+
+
+def test_wall_walking_guides_left_feet_onto_the_wall():
+    sc = scm.load_scenario("wall_walking")
+    wall = sc.surface_names.index("wall")
+    end = np.asarray(sc.guide.feet[0])[int(sc.guide.n_feet_waypoints[0]) - 1]
+    s = sc.surfaces[wall]
+    assert abs((end - s.vertices[0]) @ s.normal - float(sc.robot.foot_radius[0])) < 1e-9
+
+
+def _write(tmp_path, data, name="s.yaml"):
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def _flat():
+    return yaml.safe_load(scm._resolve("flat_ground", "scenarios").read_text())
+
+
+@pytest.mark.parametrize(
+    "mutate, key, words",
+    [
+        (lambda d: d.update(colour="red"), "colour", "unknown key"),
+        (lambda d: d["goal"].update(torso=[1, 2]), "goal.torso", "3"),
+        (lambda d: d["surfaces"]["floor"].update(normal=[0, 0, 0]), "surfaces.floor", "non-zero"),
+        (lambda d: d["start"].update(xy=[5.0, 0.0]), "start", "rests on no contact surface"),
+        (lambda d: d["search"].update(horizon=7), "search.horizon", "1–4"),
+        (lambda d: d["search"].update(horizon="two"), "search.horizon", "integer"),
+        (lambda d: d.update(planner="nonexistent"), "planner", "unknown planner"),
+        (lambda d: d.update(robot="nonexistent"), "robot", "unknown robot"),
+        (lambda d: d["guide"].update(feet={"L9": [[0, 0, 0]]}), "guide.feet.L9", "unknown leg"),
+    ],
+)
+def test_bad_scenarios(tmp_path, mutate, key, words):
+    d = _flat()
+    mutate(d)
+    with pytest.raises(cfg.ConfigError) as err:
+        scm.load_scenario(_write(tmp_path, d))
+    assert err.value.path == key, err.value
+    assert words in str(err.value)
+
+
+def test_unknown_builtin_name():
+    with pytest.raises(cfg.ConfigError, match="unknown scenario 'moon_walk'.*flat_ground"):
+        scm.load_scenario("moon_walk")

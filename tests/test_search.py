@@ -1,0 +1,105 @@
+"""The RHCP search core and its backing-up rule on abstract graphs (no posture generator):
+each graph is a dict node → [(child, potential)], expanded lazily like the planner's
+layers, so every rule of ``planner.search`` is exercised in milliseconds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vfi_jax.planner import Move, Node, PlanStatus, remaining_length, search
+
+
+def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeout_s=float("inf"), root="r"):
+    """graph: dict or callable key → child keys; potentials: dict or callable key → Φ."""
+    calls = []
+    children = graph if callable(graph) else (lambda k: graph.get(k, []))
+    phi = potentials if callable(potentials) else potentials.__getitem__
+
+    def expand(nodes):
+        calls.append([n.key for n in nodes])
+        for n in nodes:
+            n.children = [Node(c, phi(c), parent=n, depth=n.depth + 1) for c in children(n.key)]
+
+    trace = search(Node(root, phi(root)), expand, lambda n: n.key == goal, horizon, 0.1, max_backups,
+                   max_steps, timeout_s)
+    path = [(a.key, b.key, kind) for a, b, kind in trace.moves]
+    return trace, path, calls
+
+
+def test_progress_chain_reaches_goal():
+    graph = {"r": ["a"], "a": ["b"], "b": ["g"]}
+    pot = {"r": 3, "a": 2, "b": 1, "g": 0}
+    trace, path, _ = _run(graph, pot, "g")
+    assert trace.status == PlanStatus.REACHED_GOAL
+    assert path == [("r", "a", Move.PROGRESS), ("a", "b", Move.PROGRESS), ("b", "g", Move.PROGRESS)]
+
+
+def test_dead_end_is_backed_out_of():
+    # the greedy child "trap" has no children at all; the way on is through "detour"
+    graph = {"r": ["trap", "detour"], "detour": ["near"], "near": ["g"]}
+    pot = {"r": 5, "trap": 1, "detour": 4, "near": 2, "g": 0}
+    trace, path, _ = _run(graph, pot, "g")
+    assert trace.status == PlanStatus.REACHED_GOAL
+    assert path[:2] == [("r", "trap", Move.PROGRESS), ("trap", "r", Move.BACKUP)]
+    assert path[2:] == [("r", "detour", Move.PROGRESS), ("detour", "near", Move.PROGRESS), ("near", "g", Move.PROGRESS)]
+
+
+def test_dead_end_that_only_returns_is_backed_out_of():
+    # "trap"'s only child is the start stance itself: not admissible (visited)
+    graph = {"r": ["trap", "detour"], "trap": ["r"], "detour": ["g"]}
+    pot = {"r": 5, "trap": 1, "detour": 4, "g": 0}
+    trace, path, _ = _run(graph, pot, "g")
+    assert trace.status == PlanStatus.REACHED_GOAL
+    assert ("trap", "r", Move.BACKUP) in path
+
+
+def test_sidestep_when_nothing_improves():
+    graph = {"r": ["up"], "up": ["g"]}
+    pot = {"r": 1, "up": 2, "g": 0}
+    trace, path, _ = _run(graph, pot, "g")
+    assert path[0] == ("r", "up", Move.SIDESTEP) and trace.status == PlanStatus.REACHED_GOAL
+
+
+def test_dead_end_at_the_start():
+    trace, path, _ = _run({"r": []}, {"r": 1}, "g")
+    assert trace.status == PlanStatus.DEAD_END and path == []
+
+
+def test_no_progress_limit():
+    # an endless corridor of ever-worse stances: sidesteps until the limit
+    trace, path, _ = _run(lambda k: [k + "+"], lambda k: float(len(k)), "never", max_backups=3)
+    assert trace.status == PlanStatus.NO_PROGRESS
+    assert len(path) == 3 and all(kind == Move.SIDESTEP for _, _, kind in path)
+
+
+def test_horizon_two_looks_past_a_worse_first_step():
+    # greedy (k = 1) takes "a" into a dead end; k = 2 sees that "b" leads to the goal
+    graph = {"r": ["a", "b"], "a": [], "b": ["g"]}
+    pot = {"r": 5, "a": 3, "b": 6, "g": 0}
+    _, path1, _ = _run(graph, pot, "g", horizon=1)
+    trace2, path2, calls = _run(graph, pot, "g", horizon=2)
+    assert path1[0][1] == "a"
+    assert path2 == [("r", "b", Move.PROGRESS), ("b", "g", Move.PROGRESS)]
+    assert trace2.status == PlanStatus.REACHED_GOAL
+    # one expand call per layer, all parents of the layer together; subtrees are reused
+    assert calls[0] == ["r"] and sorted(calls[1]) == ["a", "b"]
+    assert all("b" not in c for c in calls[2:])
+
+
+def test_step_limit_and_timeout():
+    graph = {"r": ["a"], "a": ["b"], "b": ["c"], "c": ["g"]}
+    pot = {"r": 4, "a": 3, "b": 2, "c": 1, "g": 0}
+    trace, path, _ = _run(graph, pot, "g", max_steps=2)
+    assert trace.status == PlanStatus.STEP_LIMIT and len(path) == 2
+    trace, path, _ = _run(graph, pot, "g", timeout_s=0.0)
+    assert trace.status == PlanStatus.TIMEOUT and path == []
+
+
+def test_remaining_length():
+    w = np.array([[0.0, 0, 0], [1, 0, 0], [1, 2, 0]])
+    assert remaining_length(np.zeros(3), w) == pytest.approx(3.0)
+    assert remaining_length(np.array([0.5, 0.1, 0]), w) == pytest.approx(0.1 + 0.5 + 2.0)
+    assert remaining_length(np.array([1.0, 1.0, 0.3]), w) == pytest.approx(0.3 + 1.0)
+    assert remaining_length(np.array([1.0, 3.0, 0]), w) == pytest.approx(1.0)
+    assert remaining_length(np.array([0.0, 0, 4]), w[:1]) == pytest.approx(4.0)
