@@ -36,7 +36,7 @@ from vfi_jax import dq, geometry
 from vfi_jax.environment import Environment, active_obstacles, contact_line, plane_distance
 from vfi_jax.guide import GuidePath, desired_orientation, foot_potential_and_jacobian
 from vfi_jax.qp import Status as QPStatus
-from vfi_jax.qp import solve_posture_qp
+from vfi_jax.qp import default_tolerance, solve_posture_qp
 from vfi_jax.robot import POS, ROT, Robot, integrate_configuration, kinematics_and_jacobians
 from vfi_jax.support import SupportParams, com_margin, support_polygon
 
@@ -386,6 +386,18 @@ class _State:
     warm: jax.Array
 
 
+def _qp_usable(res):
+    """Whether a QP (6)/(19) result is used. Solved ones are; so is an iterate where the
+    solver stopped at its iteration limit or at a non-finite Newton step next to the
+    optimum (the ill-conditioned last IPM steps of large QPs, docs/qp.md) when it is
+    primal feasible (residual ≤ tol) and nearly stationary (dual residual ≤ min(10³ tol,
+    10⁻³)): its q̇ keeps every VFI row, and the step is checked like any other."""
+    tol = default_tolerance(res.qd.dtype)
+    stopped = (res.status == QPStatus.MAX_ITER) | (res.status == QPStatus.NUMERICAL_ERROR)
+    near = (res.primal_residual <= tol) & (res.dual_residual <= min(1e3 * tol, 1e-3))
+    return (res.status == QPStatus.SOLVED) | (stopped & near)
+
+
 def _drift(problem, call, q_plus, stage, eta_o, tau):
     """QP (19) at q⁺: pull the contact feet back to their stance points, then integrate."""
     p, robot = problem.params, problem.robot
@@ -402,7 +414,7 @@ def _drift(problem, call, q_plus, stage, eta_o, tau):
         J, eta_o * D, p.lam, 0.0, W, jnp.full(1, C.BIG), jnp.zeros(1),
         jnp.full(nq, -jnp.inf), jnp.full(nq, jnp.inf), a_eq, b_eq, backend=p.qp_backend,
     )
-    ok = res.status == QPStatus.SOLVED
+    ok = _qp_usable(res)
     return integrate_configuration(q_plus, jnp.where(ok, res.qd, 0.0), tau), ok
 
 
@@ -419,7 +431,7 @@ def _step(problem: Problem, call: _Call, s: _State) -> _State:
         J_task, e_task, p.lam, p.alpha, rows.W, rows.w, rows.s_max, lo, hi, a_eq, b_eq,
         x0=s.warm, backend=p.qp_backend,
     )
-    qp_ok = res.status == QPStatus.SOLVED
+    qp_ok = _qp_usable(res)
     q_plus = integrate_configuration(s.q, res.qd, s.tau)
     q_new, drift_ok = _drift(problem, call, q_plus, stage, eta_o, s.tau)
     kin_new, jac_new = kinematics_and_jacobians(robot, q_new)

@@ -1,0 +1,96 @@
+"""Plan every scenario for several seeds and horizons; print a table and write JSON.
+
+    python scripts/plan_all.py                                  # all scenarios, seeds 0-4, horizon 1
+    python scripts/plan_all.py --scenarios flat_ground --horizons 1 2 3 --seeds 0 1 2
+    python scripts/plan_all.py --plans-dir out/plans            # also keep every plan (for `validate`)
+
+Each row: scenario, seed, horizon, status, executed steps, stance changes (lift + place
+= 2), planning time (compile time excluded and listed separately: one compile per
+scenario and batch size, shared by its plans), posture calls and QP solves. The JSON
+holds the rows plus the machine, versions, device and dtype (benchmarks/plan_all_*.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import vfi_jax
+from vfi_jax import planner
+from vfi_jax.io import save_plan
+from vfi_jax.scenario import builtin_scenarios, load_scenario
+
+
+def _summary(rows):
+    out = {}
+    for r in rows:
+        out.setdefault((r["scenario"], r["horizon"]), []).append(r)
+    table = []
+    for (name, k), rs in out.items():
+        ok = [r for r in rs if r["reached_goal"]]
+        table.append({
+            "scenario": name, "horizon": k, "plans": len(rs), "reached_goal": len(ok),
+            "stance_changes_mean": float(np.mean([r["n_stance_changes"] for r in ok])) if ok else None,
+            "planning_time_s_mean": float(np.mean([r["planning_time_s"] - r["compile_time_s"] for r in rs])),
+            "posture_calls_mean": float(np.mean([r["n_posture_calls"] for r in rs])),
+            "statuses": sorted({r["status"] for r in rs}),
+        })
+    return table
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenarios", nargs="+", default=None, help="default: every built-in scenario")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    ap.add_argument("--horizons", type=int, nargs="+", default=[1])
+    ap.add_argument("--timeout", type=float, default=None, help="per-plan wall-clock limit (s); default: the scenario's")
+    ap.add_argument("--batch-size", type=int, default=None, help="posture calls per compiled expand (default: the scenario's)")
+    ap.add_argument("--plans-dir", default=None, help="save each plan under DIR/<scenario>-h<k>-s<seed>/")
+    ap.add_argument("--out", default="benchmarks/plan_all_cpu.json")
+    a = ap.parse_args()
+    names = a.scenarios or builtin_scenarios()
+    rows = []
+    print(f"{'scenario':18s} {'k':>2s} {'seed':>4s} {'status':13s} {'steps':>5s} {'changes':>7s} "
+          f"{'plan s':>7s} {'compile s':>9s} {'calls':>6s} {'QPs':>8s}")
+    for name in names:
+        sc = load_scenario(name)
+        for k in a.horizons:
+            for seed in a.seeds:
+                extra = {} if a.timeout is None else {"timeout_s": a.timeout}
+                if a.batch_size is not None:
+                    extra["batch_size"] = a.batch_size
+                p = planner.plan(sc, seed=seed, horizon=k, **extra)
+                m = p.meta
+                row = {key: m[key] for key in ("scenario", "seed", "horizon", "status", "reached_goal", "n_steps",
+                                              "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
+                                              "compile_time_s", "n_posture_calls", "n_qp_solves", "final_goal_error")}
+                rows.append(row)
+                print(f"{name:18s} {k:2d} {seed:4d} {m['status']:13s} {m['n_steps']:5d} {m['n_stance_changes']:7d} "
+                      f"{m['planning_time_s'] - m['compile_time_s']:7.1f} {m['compile_time_s']:9.1f} "
+                      f"{m['n_posture_calls']:6d} {m['n_qp_solves']:8d}", flush=True)
+                if a.plans_dir:
+                    save_plan(p, Path(a.plans_dir) / f"{name}-h{k}-s{seed}")
+    d = jax.devices()[0]
+    result = {
+        "machine": {"processor": platform.processor() or platform.machine(), "cpu_count": __import__("os").cpu_count(),
+                    "platform": platform.platform(), "device": f"{d.platform} {getattr(d, 'device_kind', '')}"},
+        "versions": {"vfi_jax": vfi_jax.__version__, "jax": jax.__version__, "numpy": np.__version__},
+        "dtype": "float64", "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "rows": rows, "summary": _summary(rows),
+    }
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(result, indent=2) + "\n")
+    print(f"\nwrote {a.out}")
+    for s in result["summary"]:
+        print(f"{s['scenario']:18s} k={s['horizon']}: {s['reached_goal']}/{s['plans']} reached goal, "
+              f"stance changes {s['stance_changes_mean']}, plan time {s['planning_time_s_mean']:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
