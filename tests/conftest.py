@@ -32,3 +32,21 @@ def random_poses(rng, n, scale=1.0):
     r = random_unit_quaternions(rng, n)
     p = scale * rng.normal(size=(n, 3))
     return np.asarray(dq.pose(r, p)), r, p
+
+
+def contact_wrench_matrix(points, normals, friction, K=8):
+    """Oracle data for equilibrium LPs (independent of vfi_jax.support): the wrench
+    [f; p × f] (6, N K) per unit force along each edge of each contact's friction pyramid.
+    The pyramid is the library's documented one: K edges n + μ (cos θ_k t1 + sin θ_k t2),
+    t1 ∝ h × n with h = ẑ (x̂ if n is near ẑ), t2 = n × t1."""
+    cols = []
+    for p, n, mu in zip(points, normals, friction):
+        h = np.array([0, 0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0, 0])
+        t1 = np.cross(h, n)
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)
+        for k in range(K):
+            th = 2 * np.pi * k / K
+            g = n + mu * (np.cos(th) * t1 + np.sin(th) * t2)
+            cols.append(np.r_[g, np.cross(p, g)])
+    return np.array(cols).T

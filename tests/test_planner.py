@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
+from conftest import contact_wrench_matrix
 from vfi_jax import cli
 from vfi_jax import io as pio
 from vfi_jax import scenario as scm
@@ -28,16 +29,7 @@ def flat():
 def _balanced(com_xy, points, normals, mu, cap):
     """Is there a force distribution in the linearised friction cones (each foot's normal
     force ≤ cap · m g) that holds the robot with its CoM at com_xy? (m g = 1)"""
-    cols = []
-    for p, n, m in zip(points, normals, mu):
-        h = np.array([0, 0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0, 0])
-        t1 = np.cross(h, n)
-        t1 /= np.linalg.norm(t1)
-        t2 = np.cross(n, t1)
-        for k in range(K):
-            g = n + m * (np.cos(2 * np.pi * k / K) * t1 + np.sin(2 * np.pi * k / K) * t2)
-            cols.append(np.r_[g, np.cross(p, g)])
-    W = np.array(cols).T
+    W = contact_wrench_matrix(points, normals, mu, K)
     # Σ f = ẑ and Σ p × f = −c × (−ẑ) = (c_y, −c_x, 0): forces and moments balance gravity
     b = np.array([0, 0, 1.0, com_xy[1], -com_xy[0], 0.0])
     A_ub = np.kron(np.eye(len(points)), np.ones(K)) if np.isfinite(cap) else None
@@ -156,3 +148,23 @@ def test_unreachable_goal_is_a_failed_plan(tmp_path):
     assert rc == cli.EXIT_PLAN_FAILED
     back = pio.load_plan(out)
     assert not back.reached_goal and back.meta["status"] in ("STEP_LIMIT", "NO_PROGRESS", "DEAD_END")
+
+
+@pytest.fixture(scope="module")
+def wall():
+    """wall_walking at small settings: the goal moved to 0.2 m ahead, where the left
+    feet run out of floor (the pit starts at x = 0.35), 16 steps at most."""
+    sc = scm.load_scenario("wall_walking")
+    import dataclasses
+
+    sc = dataclasses.replace(sc, goal=np.array([0.2, 0.0, 0.0997]), goal_tolerance=0.06)
+    return sc, plan(sc, seed=0, max_steps=16)
+
+
+@pytest.mark.slow  # ~5 min on 2 cores: over the CI budget (see docs/planner_results.md)
+def test_wall_walking_small_reaches_the_goal_on_the_wall(wall):
+    sc, p = wall
+    assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
+    on_wall = p.stance_surface == sc.surface_names.index("wall")
+    assert on_wall[-1].any(), p.stance_surface[-1]  # a foot ends on the wall
+    check_plan(sc, p)

@@ -10,6 +10,7 @@ import pytest
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 
+from conftest import contact_wrench_matrix
 from vfi_jax import support
 
 K = 8
@@ -22,19 +23,7 @@ K = 8
 
 def _oracle_lp(points, normals, friction, cap, box):
     """Equilibrium LP over per-generator force magnitudes, as scipy data."""
-    cols = []
-    for p, n, mu in zip(points, normals, friction):
-        # the library's documented pyramid: t1 ∝ h × n with h = ẑ (x̂ if n is near ẑ)
-        h = np.array([0, 0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0, 0])
-        t1 = np.cross(h, n)
-        t1 /= np.linalg.norm(t1)
-        t2 = np.cross(n, t1)
-        for k in range(K):
-            th = 2 * np.pi * k / K
-            g = n + mu * (np.cos(th) * t1 + np.sin(th) * t2)
-            tau = np.cross(p, g)
-            cols.append(np.r_[g, tau])
-    W = np.array(cols).T  # (6, NK) wrench per unit λ
+    W = contact_wrench_matrix(points, normals, friction, K)  # (6, NK) wrench per unit λ
     A_eq = np.vstack([W[:3], W[5:6]])
     b_eq = np.array([0, 0, 1.0, 0])
     G = np.vstack([-W[4], W[3]])  # CoM (x, y) = (−τ_y, τ_x)

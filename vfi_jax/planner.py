@@ -23,8 +23,9 @@ first step returns to a remembered stance is not admissible. At each node:
 
 Sidesteps and back-ups are "non-progress moves"; more than ``max_backups`` in a row end
 the plan with ``NO_PROGRESS``; a dead end at the start node ends it with ``DEAD_END``.
-Other endings: the goal (torso within ``tolerance`` of the goal position, every foot in
-contact), ``STEP_LIMIT`` (``max_steps`` moves) and ``TIMEOUT`` (wall clock, checked
+Other endings: the goal (the torso within ``tolerance`` of the goal position
+horizontally, and within ``height_tolerance`` vertically where the scenario gives one;
+every foot in contact), ``STEP_LIMIT`` (``max_steps`` moves) and ``TIMEOUT`` (wall clock, checked
 between layers). Lifting and placing a foot counts as two stance changes, as in the paper.
 
 The search core :func:`search` works on any expansion function, so the rule is tested on
@@ -336,10 +337,18 @@ def _posture_expander(sc: scm.Scenario, counters: _Counters):
     return expand
 
 
+def goal_error(sc: scm.Scenario, q) -> tuple[float, float]:
+    """(horizontal, vertical) distance (m) of the torso of q (25,) from the goal position."""
+    d = np.asarray(q)[4:7] - sc.goal
+    return float(np.linalg.norm(d[:2])), float(abs(d[2]))
+
+
 def _is_goal(sc: scm.Scenario):
     def goal(node):
-        q = node.data.q
-        return bool(np.linalg.norm(q[4:7] - sc.goal) <= sc.goal_tolerance and np.all(node.data.stance["in_contact"]))
+        horizontal, vertical = goal_error(sc, node.data.q)
+        high = sc.goal_height_tolerance
+        return bool(horizontal <= sc.goal_tolerance and (high is None or vertical <= high)
+                    and np.all(node.data.stance["in_contact"]))
     return goal
 
 
@@ -476,7 +485,8 @@ def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
         "sliding_radius": sc.params.r_sphere, "mass": float(np.sum(robot.body_mass)),
         "surface_names": list(sc.surface_names), "leg_names": list(robot.leg_names),
         "goal": np.asarray(sc.goal).tolist(), "goal_tolerance": sc.goal_tolerance,
-        "final_goal_error": float(np.linalg.norm(final.data.q[4:7] - sc.goal)),
+        "goal_height_tolerance": sc.goal_height_tolerance,
+        "final_goal_error": goal_error(sc, final.data.q)[0], "final_height_error": goal_error(sc, final.data.q)[1],
         "start_potential": root.potential, "final_potential": final.potential,
         "search": dict(sc.search.__dict__), "versions": _versions(), "device": _device(), "dtype": str(q.dtype),
     }

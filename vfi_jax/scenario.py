@@ -14,7 +14,7 @@ A scenario file (full reference: docs/scenarios.md)::
       boxes: {}
       faces: {}
     start: {xy: [0, 0], yaw: 0, std: {xy: 0.01, yaw: 0.02}}
-    goal: {torso: [0.3, 0, 0.1], tolerance: 0.05}
+    goal: {torso: [0.3, 0, 0.1], tolerance: 0.05}   # horizontal; height_tolerance: optional
     guide: {torso: [[0, 0, 0.1], [0.3, 0, 0.1]]}   # feet: generated unless given
     search: {horizon: 1, max_steps: 60, ...}
 
@@ -86,7 +86,10 @@ SCENARIO_SCHEMA = cfg.Record({
             "xy": cfg.Field(cfg.Float(min=0.0), 0.0), "yaw": cfg.Field(cfg.Float(min=0.0), 0.0),
         }), {"xy": 0.0, "yaw": 0.0}),
     }),
-    "goal": cfg.Record({"torso": _V3, "tolerance": cfg.Field(cfg.Float(positive=True), 0.05)}),
+    "goal": cfg.Record({
+        "torso": _V3, "tolerance": cfg.Field(cfg.Float(positive=True), 0.05),
+        "height_tolerance": cfg.Field(cfg.Nullable(cfg.Float(positive=True)), None),
+    }),
     "guide": cfg.Record({
         "torso": cfg.Array((None, 3)),
         "yaw": cfg.Field(cfg.Nullable(cfg.Array((None,))), None),
@@ -139,6 +142,7 @@ class Scenario:
     start_std_yaw: float
     goal: np.ndarray
     goal_tolerance: float
+    goal_height_tolerance: float | None
     search: SearchSettings
     friction: float
     problem: pm.Problem = field(repr=False, default=None)
@@ -272,6 +276,7 @@ def load_scenario(name_or_path=DEFAULT_SCENARIO) -> Scenario:
         surfaces=surfaces, faces=tuple(faces), surface_names=tuple(d["surfaces"]), env=env, guide=guide,
         start_xy=d["start"]["xy"], start_yaw=d["start"]["yaw"], start_std_xy=d["start"]["std"]["xy"],
         start_std_yaw=d["start"]["std"]["yaw"], goal=d["goal"]["torso"], goal_tolerance=d["goal"]["tolerance"],
+        goal_height_tolerance=d["goal"]["height_tolerance"],
         search=search, friction=d["friction"],
     )
     sc = _with_problem(sc)

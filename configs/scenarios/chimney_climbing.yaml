@@ -28,6 +28,7 @@ start:
 goal:
   torso: [0.0, 0.0, 0.40]
   tolerance: 0.06
+  height_tolerance: 0.05   # climbing: the height is the goal
 guide:
   torso: [[0.0, 0.0, 0.0997], [0.0, 0.0, 0.40]]
 search:

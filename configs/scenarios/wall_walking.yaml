@@ -10,9 +10,9 @@
 #
 # Once the left feet pass x = 0.35 there is no floor under them: they must go onto the
 # wall while the right feet stay on floor_right. The pit's edge is a ledge — non-convex
-# free space — so the floors are boxes whose faces activate one another (the
-# configuration-dependent plane selection Π_obj(q) of §4.1): a leg above the pit is held
-# off the pit's side walls, a leg above a floor off its top.
+# free space — so each obstacle plane has activation planes (the configuration-dependent
+# plane selection Π_obj(q) of §4.1): a point above a floor is held off its top, a point
+# below floor level beside the pit off the pit's walls.
 name: wall_walking
 description: >
   A passage beside a wall where the floor ends on the wall side after 0.35 m: the left
@@ -24,10 +24,27 @@ surfaces:
   floor_right: {centre: [0.825, -0.19, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.475, 0.29]}
   wall: {centre: [0.55, 0.36, 0.115], normal: [0, -1, 0], u_axis: [1, 0, 0], half_extents: [0.75, 0.085]}
 obstacles:
-  boxes:
-    floor_start_box: {lower: [-1.0, -1.0, -0.5], upper: [0.35, 0.36, 0.0]}
-    floor_right_box: {lower: [0.35, -1.0, -0.5], upper: [2.0, 0.12, 0.0]}
-    wall_box: {lower: [-1.0, 0.36, -0.5], upper: [2.0, 0.8, 0.6]}
+  # five planes rather than three boxes (18 faces): fewer collision rows (8) per QP
+  faces:
+    floor_start_top:   # z ≥ 0 where floor_start is (x ≤ 0.35)
+      normal: [0, 0, 1]
+      point: [0, 0, 0]
+      activation: [{normal: [1, 0, 0], point: [0.35, 0, 0]}]
+    floor_right_top:   # z ≥ 0 where floor_right is (y ≤ 0.12)
+      normal: [0, 0, 1]
+      point: [0, 0, 0]
+      activation: [{normal: [0, 1, 0], point: [0, 0.12, 0]}]
+    pit_back:          # the pit's back wall x = 0.35, below floor level, beside the wall
+      normal: [1, 0, 0]
+      point: [0.35, 0, 0]
+      activation: [{normal: [0, 0, 1], point: [0, 0, 0]}, {normal: [0, -1, 0], point: [0, 0.12, 0]}]
+    pit_side:          # the pit's side wall y = 0.12 (floor_right's edge), below floor level
+      normal: [0, 1, 0]
+      point: [0, 0.12, 0]
+      activation: [{normal: [0, 0, 1], point: [0, 0, 0]}, {normal: [-1, 0, 0], point: [0.35, 0, 0]}]
+    wall:              # the wall face y = 0.36, everywhere
+      normal: [0, -1, 0]
+      point: [0, 0.36, 0]
 start:
   xy: [0.0, 0.0]
   yaw: 0.0
