@@ -55,7 +55,7 @@ class _Progress:
 
         if self.bar is None:
             self.bar = tqdm(total=1000, desc="planning", unit="‰", file=sys.stderr,
-                            bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
+                            bar_format="{desc}: {percentage:3.0f}%|{bar}|{postfix}")
         done = 1.0 - info["potential"] / max(info["root_potential"], 1e-12)
         self.bar.n = int(1000 * min(max(done, 0.0), 1.0))
         self.bar.set_postfix_str(f"step {info['step']} {info['move'].lower()} Φ={info['potential']:.3f} m "
