@@ -6,6 +6,8 @@ equilibrium LP (scipy HiGHS). All plans of one scenario share one compiled ``exp
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.optimize import linprog
@@ -62,7 +64,7 @@ def check_plan(sc, p):
         np.testing.assert_allclose(p.stance_points[k + 1, others], p.stance_points[k, others], atol=1e-12)
         # (c) CoM balanced at every sample: all contacts while lifting, without the FOI after
         mu = np.array([sc.surfaces[s].friction for s in p.stance_surface[before]])
-        for i in rows[:: max(1, len(rows) // 25)]:
+        for i in rows:
             with_foi = p.stage[i] == 0
             use = [f for f in range(6) if p.stance_in_contact[before, f] and (with_foi or f != moving)]
             assert _balanced(p.com[i, :2], p.stance_points[before, use], p.stance_normals[before, use], mu[use], cap), (k, i)
@@ -155,8 +157,6 @@ def wall():
     """wall_walking at small settings: the goal moved to 0.2 m ahead, where the left
     feet run out of floor (the pit starts at x = 0.35), 16 steps at most."""
     sc = scm.load_scenario("wall_walking")
-    import dataclasses
-
     sc = dataclasses.replace(sc, goal=np.array([0.2, 0.0, 0.0997]), goal_tolerance=0.06)
     return sc, plan(sc, seed=0, max_steps=16)
 

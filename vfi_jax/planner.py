@@ -212,8 +212,8 @@ def remaining_length(p, waypoints):
 def node_potential(sc: scm.Scenario, q, feet) -> float:
     """Φ (m) of a witness posture q (25,) with stance foot centres ``feet`` (6, 3)."""
     g = sc.guide
-    nf = np.asarray(g.n_feet_waypoints)
-    total = sum(remaining_length(feet[i], np.asarray(g.feet[i])[: nf[i]]) for i in range(len(feet)))
+    gf, nf = np.asarray(g.feet), np.asarray(g.n_feet_waypoints)  # one transfer, then NumPy
+    total = sum(remaining_length(feet[i], gf[i, : nf[i]]) for i in range(len(feet)))
     nt = int(g.n_torso_waypoints)
     return total + sc.search.torso_weight * remaining_length(np.asarray(q)[4:7], np.asarray(g.torso)[:nt])
 

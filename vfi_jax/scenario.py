@@ -40,7 +40,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from vfi_jax import config as cfg
-from vfi_jax import dq
 from vfi_jax import environment as envm
 from vfi_jax import guide as gm
 from vfi_jax import posture as pm
@@ -184,12 +183,17 @@ def _surface(name, d, default_mu, source):
         raise cfg.ConfigError(source, f"surfaces.{name}", str(err)) from None
 
 
+def _inside_patch(x, surf: envm.Surface, tol: float = 0.0) -> bool:
+    """Whether x (3,) lies within ``tol`` of the patch's boundary planes Π_bound."""
+    bn, bp = envm.boundary_planes(surf)
+    return bool(np.all(np.einsum("kj,kj->k", bn, x - bp) <= tol))
+
+
 def _closest_on_patch(p, surf: envm.Surface):
     """Closest point of the convex patch to p (3,) (projection, then clamped to edges)."""
     n, v = surf.normal, np.asarray(surf.vertices)
     x = p - ((p - v[0]) @ n) * n
-    bn, bp = envm.boundary_planes(surf)
-    if np.all(np.einsum("kj,kj->k", bn, x - bp) <= 0):
+    if _inside_patch(x, surf):
         return x
     best, dbest = None, np.inf
     for k in range(len(v)):
@@ -223,7 +227,7 @@ def _guide(d, robot, surfaces, leg_names, source):
     yaw = np.zeros(len(torso)) if d["yaw"] is None else np.asarray(d["yaw"])
     if yaw.shape[0] != torso.shape[0]:
         raise cfg.ConfigError(source, "guide.yaw", f"expected {len(torso)} angles (one per torso waypoint), got {yaw.shape[0]}")
-    rot = np.stack([yaw_quaternion(y) for y in yaw])
+    rot = np.stack([yaw_quaternion(y) for y in yaw])  # desired torso orientations (14)
     given = d["feet"] or {}
     for name in given:
         if name not in leg_names:
@@ -236,8 +240,9 @@ def _guide(d, robot, surfaces, leg_names, source):
             feet.append(np.asarray(given[name]))
             continue
         pts = []
-        for t, r in zip(torso, rot):
-            p = np.asarray(dq.rotate(jnp.asarray(r), jnp.asarray(home[i]))) + np.array([t[0], t[1], 0.0])
+        for t, y in zip(torso, yaw):
+            c, s_ = np.cos(y), np.sin(y)  # the home offset turned by the waypoint's yaw
+            p = np.array([c * home[i, 0] - s_ * home[i, 1] + t[0], s_ * home[i, 0] + c * home[i, 1] + t[1], home[i, 2]])
             pts.append(foot_on_nearest_surface(p, surfaces, radius[i])[0])
         feet.append(np.stack(pts))
     return gm.make_guide(feet, torso, rot)
@@ -314,8 +319,7 @@ def start_stance(sc: Scenario, q) -> pm.Stance:
         for k, s in enumerate(sc.surfaces):
             d = (p - s.vertices[0]) @ s.normal - radius[i]
             c = p - (d + radius[i]) * s.normal
-            bn, bp = envm.boundary_planes(s)
-            if abs(d) <= tol and np.all(np.einsum("kj,kj->k", bn, c - bp) <= 1e-9):
+            if abs(d) <= tol and _inside_patch(c, s, 1e-9):
                 found = (p - d * s.normal, s.normal, k)
                 break
         if found is None:
