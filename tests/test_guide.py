@@ -43,28 +43,45 @@ def test_single_waypoint_path(rng):
 
 
 def test_potential_jacobian_matches_finite_differences_and_analytic_form(rng):
+    """Inside a segment J_U is U_F's derivative (finite differences); everywhere it is the
+    analytic form of §4.4 with p_U moving along the segment (ŝŝᵀ), also where the
+    projection is clamped to a waypoint — there the true derivative of the clamped
+    potential would lose the progress term (see the next test)."""
     beta, gamma = 2.0, 0.7
     wp = jnp.asarray(np.array([[0.0, 0, 0], [0.4, 0.1, 0], [0.8, 0.0, 0.1], [1.2, 0.2, 0.1]]))
     # a foot driven by a random linear map of q (so J_F is not the identity)
     A = jnp.asarray(rng.normal(size=(3, 5)))
     U_of_q = jax.jit(lambda q: guide.foot_potential(A @ q, wp, 4, beta, gamma))
     UJ = jax.jit(lambda q: guide.foot_potential_and_jacobian(A @ q, A, wp, 4, beta, gamma))
-    for _ in range(30):
+    n_interior = n_clamped = 0
+    for _ in range(60):
         q = jnp.asarray(rng.normal(scale=0.3, size=5))
         U, J = UJ(q)
-        h = 1e-6
-        fd = np.array([(U_of_q(q + h * e) - U_of_q(q - h * e)) / (2 * h) for e in np.eye(5)])
-        np.testing.assert_allclose(J, fd, rtol=1e-6, atol=1e-8)
-        # analytic form (vfi_math §4): interior of segment → point–line + 2(pU − pT)ᵀ ŝŝᵀ
         c = guide.closest_point(A @ q, wp, 4)
+        k = int(c.segment)
+        sdir = (wp[k + 1] - wp[k]) / jnp.linalg.norm(wp[k + 1] - wp[k])
+        P = jnp.outer(sdir, sdir)
+        pF = A @ q
+        J_line = 2.0 * (pF - c.point) @ (jnp.eye(3) - P) @ A
+        J_prog = 2.0 * (c.point - c.end) @ P @ A
+        np.testing.assert_allclose(J, beta * J_line + gamma * J_prog, rtol=1e-9, atol=1e-12)
         if 1e-6 < float(c.s) < 1 - 1e-6:
-            k = int(c.segment)
-            sdir = (wp[k + 1] - wp[k]) / jnp.linalg.norm(wp[k + 1] - wp[k])
-            pF = A @ q
-            perp = (pF - c.point)
-            J_line = 2.0 * perp @ A
-            J_prog = 2.0 * (c.point - c.end) @ jnp.outer(sdir, sdir) @ A
-            np.testing.assert_allclose(J, beta * J_line + gamma * J_prog, rtol=1e-9, atol=1e-12)
+            n_interior += 1
+            h = 1e-6
+            fd = np.array([(U_of_q(q + h * e) - U_of_q(q - h * e)) / (2 * h) for e in np.eye(5)])
+            np.testing.assert_allclose(J, fd, rtol=1e-6, atol=1e-8)
+        else:
+            n_clamped += 1
+    assert n_interior >= 10 and n_clamped >= 5, (n_interior, n_clamped)
+
+
+def test_potential_gradient_at_a_waypoint_points_along_the_path():
+    """A foot on (or a round-off behind) its first waypoint is pulled along the path: the
+    regression that stalled every placement that started on its guide's first waypoint."""
+    wp = jnp.asarray(guide._pad(np.array([[0.0, 0.3, 0.016], [0.2, 0.3, 0.016]]), 3))
+    for dx in (0.0, -1e-17, -1e-9):
+        g = jax.grad(guide.foot_potential)(jnp.array([dx, 0.3, 0.016]), wp, 2, 1.0, 0.5)
+        np.testing.assert_allclose(g, [-2 * 0.5 * 0.2, 0.0, 0.0], atol=1e-8)
 
 
 def test_potential_decreases_along_the_path():
@@ -103,3 +120,43 @@ def test_torso_axis_lines_are_the_rotated_axes(rng):
     lines = guide.torso_axis_lines(r)
     R = np.stack([dq.rotate(r, e) for e in np.eye(3)])
     np.testing.assert_allclose(dq.line_direction(lines), R, atol=1e-14)
+
+
+def _dense(wp, m=4001):
+    """Dense samples of a polyline with their arclengths."""
+    ts = np.linspace(0, 1, m)
+    pts = np.concatenate([wp[k] + ts[:, None] * (wp[k + 1] - wp[k]) for k in range(len(wp) - 1)])
+    seg = np.repeat(np.linalg.norm(np.diff(wp, axis=0), axis=-1), m)
+    start = np.repeat(np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=-1))[:-1]]), m)
+    return pts, start + np.tile(ts, len(wp) - 1) * seg
+
+
+def test_path_fraction_and_point_at_fraction_match_dense_arclength(rng):
+    frac, at = jax.jit(guide.path_fraction), jax.jit(guide.point_at_fraction)
+    for _ in range(30):
+        n = int(rng.integers(2, 6))
+        wp = _random_polyline(rng, n)
+        padded = jnp.asarray(guide._pad(wp, 6))
+        pts, arc = _dense(wp)
+        total = arc[-1]
+        p = rng.normal(size=3)
+        sigma = float(frac(jnp.asarray(p), padded, n))
+        nearest = np.argmin(np.sum((pts - p) ** 2, axis=-1))
+        assert abs(sigma - arc[nearest] / total) < 2e-3
+        target = rng.uniform()
+        i = np.argmin(np.abs(arc - target * total))
+        np.testing.assert_allclose(at(padded, n, target), pts[i], atol=2e-3 * total)
+        np.testing.assert_allclose(at(padded, n, 0.0), wp[0], atol=1e-12)
+        np.testing.assert_allclose(at(padded, n, 1.0), wp[-1], atol=1e-12)
+
+
+def test_torso_target_follows_the_mean_progress_of_the_masked_feet():
+    """Straight guides along x: feet at 25 % and 75 % of theirs put the torso at 50 %."""
+    line = lambda y: np.array([[0.0, y, 0.0], [1.0, y, 0.0]])
+    feet_paths = [line(y) for y in (0.2, 0.25, 0.3, -0.2, -0.25, -0.3)]
+    g = guide.make_guide(feet_paths, np.array([[0.0, 0.0, 0.1], [2.0, 0.0, 0.5]]), np.tile([1.0, 0, 0, 0], (2, 1)))
+    feet = np.array([[0.25, 0.2, 0], [0.75, 0.25, 0], [0.9, 0.3, 0], [0.25, -0.2, 0], [0.75, -0.25, 0], [0.0, -0.3, 0]])
+    mask = jnp.array([True, True, False, True, True, False])
+    np.testing.assert_allclose(guide.torso_target(g, jnp.asarray(feet), mask), [1.0, 0.0, 0.3], atol=1e-12)
+    none = guide.torso_target(g, jnp.asarray(feet), jnp.zeros(6, bool))
+    np.testing.assert_allclose(none, [0.0, 0.0, 0.1], atol=1e-12)

@@ -136,3 +136,40 @@ def test_expand_equals_single_calls(results):
             np.testing.assert_array_equal(getattr(single, name), getattr(batch, name), err_msg=name)
         for a, b in zip(jax.tree.leaves(single), jax.tree.leaves(batch)):
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+
+
+def test_shifting_stage_moves_the_torso_to_its_place_on_the_guide():
+    """With the torso guide 4 cm ahead of the torso, the torso target p* lies there: the
+    shifting stage moves the torso to within shift_tol of it with the FOI still down, and
+    every sample keeps the constraints (same shapes: the compiled expand is reused)."""
+    ahead = jnp.array([0.04, 0.0, 0.0])
+    g = PROBLEM.guide
+    problem = pm.Problem(ROBOT, PROBLEM.env, type(g)(g.feet, g.torso + ahead, g.orientation, g.n_feet_waypoints,
+                                                     g.n_torso_waypoints, g.n_waypoints), PARAMS)
+    res = _take(pm.expand(problem, *_batch([(4, FLOOR, STANCE)] * len(CALLS))), 0)
+    assert pm.PostureStatus(int(res.status)) == pm.PostureStatus.SUCCESS, pm.PostureStatus(int(res.status))
+    assert int(res.stage_steps[pm.SHIFT]) > 0
+    stage = np.asarray(res.trajectory_stage[: int(res.length)])
+    traj = np.asarray(res.trajectory[: int(res.length)])
+    last_shift = np.flatnonzero(stage == pm.SHIFT)[-1]
+    target = np.asarray(Q0[4:7]) + np.asarray(ahead)
+    assert np.linalg.norm(traj[last_shift, 4:7] - target) <= PARAMS.shift_tol + 1e-9
+    kin = forward_kinematics(ROBOT, jnp.asarray(traj[last_shift]))
+    assert np.linalg.norm(np.asarray(kin.feet[4] - STANCE.feet[4])) <= PARAMS.r_sphere + 1e-9, "the FOI is still down"
+    _check_trajectory(res, 4, FLOOR)
+
+
+def test_task_speed_cap_bounds_the_requested_point_velocity(rng):
+    """The minimum-norm point velocity ṗ solving ∇x̃·ṗ = −e (lstsq, an oracle) never
+    exceeds task_speed after the cap, and an error already under the cap is kept."""
+    v = PARAMS.task_speed
+    for _ in range(50):
+        grad = rng.normal(size=3) * rng.uniform(1e-3, 2.0)
+        e = rng.normal() * rng.uniform(1e-4, 5.0)
+        capped = float(pm._capped(jnp.asarray(e), jnp.linalg.norm(grad), v))
+        pdot = np.linalg.lstsq(grad[None], np.array([-capped]), rcond=None)[0]
+        assert np.linalg.norm(pdot) <= v * (1 + 1e-12)
+        if abs(e) / np.linalg.norm(grad) <= v:
+            assert capped == e
+        else:
+            assert np.sign(capped) == np.sign(e) and np.isclose(np.linalg.norm(pdot), v)

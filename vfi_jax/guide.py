@@ -11,9 +11,11 @@ Placement potential of the foot of interest (§4.4)::
 
 with p_U the closest point of the foot's guide path to the foot position p_F and p_T the
 end of the segment holding p_U. The segment choice is discrete and is frozen
-(``stop_gradient``); the projection parameter is not, so autodiff gives
-J_U = β J_{pF,pU} + γ J_{pU,pT} with J_{pF,pU} = the point–line Jacobian in the interior
-of a segment (envelope theorem) and J_{pU,pT} = 2 (p_U − p_T)ᵀ ŝ ŝᵀ J_{pF}.
+(``stop_gradient``); the projection parameter is not, and its clamp to the segment is
+straight-through (``_segment_params``), so autodiff gives J_U = β J_{pF,pU} + γ J_{pU,pT}
+with J_{pF,pU} = 2 (p_F − p_U)ᵀ (I − ŝŝᵀ) J_{pF} (the point–line Jacobian; inside a
+segment, by the envelope theorem, the exact derivative) and J_{pU,pT} = 2 (p_U − p_T)ᵀ ŝ ŝᵀ
+J_{pF} — on the whole segment, its end points included.
 """
 
 from __future__ import annotations
@@ -107,11 +109,16 @@ class PolylinePoint:
 
 
 def _segment_params(p, a, b):
-    """Projection parameters of p onto segments [a, b]: (..., S) clamped to [0, 1]."""
+    """Projection parameters of p onto segments [a, b]: (..., S) clamped to [0, 1].
+
+    The value is clamped, the derivative is the unclamped one's (straight-through): at
+    a waypoint the clamp would zero the progress term's gradient and stall U_F there —
+    a foot that starts exactly on its first waypoint (or a round-off behind it) would
+    never move. So p_U moves with p_F along the segment, as the Jacobian of §4.4 reads."""
     ab = b - a
     L2 = jnp.sum(ab**2, axis=-1)
-    s = jnp.sum((p[..., None, :] - a) * ab, axis=-1) / jnp.where(L2 > 0, L2, 1.0)
-    return jnp.clip(jnp.where(L2 > 0, s, 0.0), 0.0, 1.0)
+    s = jnp.where(L2 > 0, jnp.sum((p[..., None, :] - a) * ab, axis=-1) / jnp.where(L2 > 0, L2, 1.0), 0.0)
+    return s + jax.lax.stop_gradient(jnp.clip(s, 0.0, 1.0) - s)
 
 
 def closest_point(p, waypoints, n_real) -> PolylinePoint:
@@ -147,6 +154,43 @@ def foot_potential_and_jacobian(p_F, J_F, waypoints, n_real, beta, gamma):
     translation Jacobian."""
     U, g = jax.value_and_grad(foot_potential)(p_F, waypoints, n_real, beta, gamma)
     return U, g @ J_F
+
+
+def _segment_lengths(waypoints, n_real):
+    """Lengths (W−1,) of the real segments of a padded polyline (0 for padding)."""
+    L = jnp.linalg.norm(waypoints[1:] - waypoints[:-1], axis=-1)
+    return jnp.where(jnp.arange(L.shape[0]) < n_real - 1, L, 0.0)
+
+
+def path_fraction(p, waypoints, n_real):
+    """Progress σ ∈ [0, 1] of the closest point of the polyline to ``p`` (3,): its
+    arclength over the path's length (1 for a path of zero length). No gradient."""
+    c = closest_point(jax.lax.stop_gradient(p), waypoints, n_real)
+    L = _segment_lengths(waypoints, n_real)
+    before = jnp.sum(jnp.where(jnp.arange(L.shape[0]) < c.segment, L, 0.0))
+    total = jnp.sum(L)
+    return jnp.where(total > 0, (before + c.s * L[c.segment]) / jnp.where(total > 0, total, 1.0), 1.0)
+
+
+def point_at_fraction(waypoints, n_real, sigma):
+    """The point (3,) at arclength σ·length along the polyline, σ ∈ [0, 1]: the first
+    waypoint plus each segment's covered part (segments before the point count whole)."""
+    L = _segment_lengths(waypoints, n_real)
+    start = jnp.cumsum(L) - L
+    a = jnp.clip(sigma, 0.0, 1.0) * jnp.sum(L)
+    t = jnp.clip((a - start) / jnp.where(L > 0, L, 1.0), 0.0, 1.0)
+    t = jnp.where(L > 0, t, 0.0)
+    return waypoints[0] + jnp.sum(t[:, None] * (waypoints[1:] - waypoints[:-1]), axis=0)
+
+
+def torso_target(guide: GuidePath, feet, mask):
+    """Where the torso belongs for a stance (3,): the point of the torso guide at the mean
+    progress σ̄ (``path_fraction``) of the masked feet (6, 3) along their own guides — the
+    torso keeps up with the feet (the shifting stage, docs/posture.md). No mask: σ̄ = 0."""
+    sigma = jax.vmap(path_fraction)(feet, guide.feet, guide.n_feet_waypoints)
+    n = jnp.sum(mask)
+    mean = jnp.sum(jnp.where(mask, sigma, 0.0)) / jnp.maximum(n, 1)
+    return jax.lax.stop_gradient(point_at_fraction(guide.torso, guide.n_torso_waypoints, mean))
 
 
 def _slerp(q0, q1, t):

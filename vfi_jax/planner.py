@@ -358,7 +358,7 @@ class Plan:
 
     Per trajectory sample (T): ``q`` (T, 25), ``step`` (T,) index of the executed step the
     sample belongs to (the start sample: 0), ``stage`` (T,) posture stage (0 lift,
-    1 transition, 2 place), ``foot_positions`` (T, 6, 3) foot centres (m), ``com`` (T, 3).
+    1 shift, 2 transition, 3 place), ``foot_positions`` (T, 6, 3) foot centres (m), ``com`` (T, 3).
     Per executed step (K): ``witness_q`` (K, 25), ``foot_of_interest`` (K,),
     ``surface_of_interest`` (K,), ``move`` (K,) a :class:`Move`. Per stance (K + 1, the
     start first): ``stance_points`` (K+1, 6, 3) contact points on the surfaces (m),

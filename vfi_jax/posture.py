@@ -1,5 +1,5 @@
-"""The posture generator (paper §3–5.1): lift, transition and placement stages as one
-jit-compiled, vmappable function.
+"""The posture generator (paper §3–5.1): lift, shift, transition and placement stages as
+one jit-compiled, vmappable function.
 
 ``generate_posture(problem, q0, stance, foot, surface)`` moves the foot of interest (FOI)
 ``foot`` from its contact in ``stance`` onto contact surface ``surface`` with a sequence
@@ -14,7 +14,11 @@ trajectory. One ``lax.while_loop`` runs it; each iteration is one attempt:
 
 Stages switch on their criteria at the start of an iteration (so a stage whose criterion
 already holds is skipped): lifting ends when the CoM is b_d inside Π_without (§4.2);
-transition when the FOI is b_d inside Π_bound and within the placement height of π_con
+shifting — our addition, the paper's torso moves only for balance — moves the torso
+towards its place on the torso guide for the stance (``guide.torso_target``) with the FOI
+still down and the CoM kept in Π_without, and ends within ``shift_tol`` of it, on a
+stall, or after ``shift_steps`` steps (0: no shifting, the paper's generator); transition
+ends when the FOI is b_d inside Π_bound and within the placement height of π_con
 (§4.3); placement when the potential U_F stops decreasing (§4.4), and succeeds if the foot
 is then in contact inside the patch.
 
@@ -34,13 +38,13 @@ from vfi_jax import config as cfg
 from vfi_jax import constraints as C
 from vfi_jax import dq, geometry
 from vfi_jax.environment import Environment, active_obstacles, contact_line, plane_distance
-from vfi_jax.guide import GuidePath, desired_orientation, foot_potential_and_jacobian
+from vfi_jax.guide import GuidePath, desired_orientation, foot_potential, foot_potential_and_jacobian, torso_target
 from vfi_jax.qp import Status as QPStatus
 from vfi_jax.qp import default_tolerance, solve_posture_qp
 from vfi_jax.robot import POS, ROT, Robot, integrate_configuration, kinematics_and_jacobians
 from vfi_jax.support import SupportParams, com_margin, support_polygon
 
-LIFT, TRANSITION, PLACE = 0, 1, 2
+LIFT, SHIFT, TRANSITION, PLACE = 0, 1, 2, 3
 DEFAULT_PLANNER = cfg.packaged("planner", "default.yaml")
 
 
@@ -78,16 +82,19 @@ class PostureParams:
     tau_min: float = 0.02  # (s)
     delta_tau: float = 0.02  # (s)
     tau_eta: float = 0.5  # η_o = τ_η / τ
+    task_speed: float = 0.2  # cap on the point speed a task asks for (m/s), see _task
     lam: float = 0.05  # damping λ of (7)
     alpha: float = 10.0  # slack weight α of (7)
     beta: float = 1.0  # β of U_F
     gamma: float = 0.5  # γ of U_F
     lift_steps: int = 60  # evaluation limits (accepted steps per stage)
+    shift_steps: int = 40  # at most this many shifting steps (0: no shifting stage)
+    shift_tol: float = 5e-3  # shifting ends this close to the torso target (m)
     transition_steps: int = 150
     place_steps: int = 150
     max_attempts: int = 800  # QP (6) solves per call
-    place_tol: float = 1e-7  # U_F decrease (m²) under which a placement step "stalls"
-    place_stall: int = 5  # consecutive stalled steps that end placement
+    place_tol: float = 1e-7  # decrease (m²) of U_F (placement) or ‖p − p*‖² (shifting) under which a step "stalls"
+    place_stall: int = 5  # consecutive stalled steps that end placement or shifting
     trajectory_length: int = 400  # T, samples in the trajectory buffer
     blocking: tuple = (-1, 0, 1, -1, 3, 4)  # blocking foot of each leg (-1: none), §4.3
     contact_rows: str = "linear"  # "linear": (11) as a cube, (17) as a slab; "squared": as printed
@@ -145,7 +152,7 @@ class PostureResult:
             repeat the last one. trajectory_stage: (T,) int stage of each sample.
         length: () int, valid samples. stage: () int, the stage reached.
         qp_solves: () int, QPs (6) and (19) solved. backoffs: () int, τ reductions.
-        stage_steps: (3,) accepted steps per stage. potential: () final U_F (m²).
+        stage_steps: (4,) accepted steps per stage (lift, shift, transition, place). potential: () final U_F (m²).
     """
 
     status: jax.Array
@@ -177,6 +184,7 @@ class _Call:
     without_foi: object
     contact_plane: jax.Array  # (8,) π_con shifted by the foot radius
     foot_radius: jax.Array
+    torso_target: jax.Array  # (3,) p*, the shifting stage's torso position (m)
 
 
 def _foi_distances(env: Environment, call, p_F):
@@ -206,7 +214,8 @@ def _prepare(problem: Problem, stance: Stance, foot, surface) -> _Call:
     without = stance.in_contact & ~_feet_onehot(foot, n_legs)
     without_foi = support_polygon(contact_pts, stance.normals, without, mu, p.support)
     r = problem.robot.foot_radius[foot]
-    return _Call(stance, foot, surface, with_foi, without_foi, _foot_plane(problem.env, surface, r), r)
+    target = torso_target(problem.guide, stance.feet, without)
+    return _Call(stance, foot, surface, with_foi, without_foi, _foot_plane(problem.env, surface, r), r, target)
 
 
 # ---------------------------------------------------------------------------------
@@ -306,8 +315,27 @@ def _rows(problem: Problem, call: _Call, q, kin, jac, stage, inside=None):
     return C.stack(rows), check, extra, inside
 
 
+def _shift_error(call: _Call, q):
+    """Torso position error p − p* (3,) of the shifting stage and its Jacobian (3, n)."""
+    J = jnp.zeros((3, q.shape[0]), q.dtype).at[:, POS].set(jnp.eye(3, dtype=q.dtype))
+    return q[POS] - call.torso_target, J
+
+
+def _capped(e, grad_norm, speed):
+    """Task error η_o x̃ (scalar) capped so that the point it moves (CoM, foot or torso)
+    is asked for at most ``speed``: the minimum-norm point velocity solving
+    ∇x̃ · ṗ = −e has norm |e| / ‖∇x̃‖."""
+    return jnp.sign(e) * jnp.minimum(jnp.abs(e), speed * grad_norm)
+
+
 def _task(problem: Problem, call: _Call, q, kin, jac, stage, inside, eta_o):
-    """Task Jacobian (2, n) and scaled error (2,) of Ψ for ``stage`` (§4.2–4.4), and U_F."""
+    """Task Jacobian (3, n) and scaled error (3,) of Ψ for ``stage`` (§4.2–4.4; rows a
+    stage does not use are zero), and U_F.
+
+    The errors are η_o x̃ as in the paper, but capped (``_capped``) at ``task_speed``: the
+    squared distances of U_F and Ψ_L grow with the square of the distance, and a far guide
+    end or centroid asked for 1–2 m/s — steps of 10–15 cm at τ_max whose linearisation
+    then failed the check at every τ (seen on gap_crossing, docs/posture.md)."""
     p, env = problem.params, problem.env
     nq = q.shape[0]
     zero = (jnp.zeros(nq, q.dtype), jnp.zeros((), q.dtype))
@@ -323,16 +351,27 @@ def _task(problem: Problem, call: _Call, q, kin, jac, stage, inside, eta_o):
     D_l, J_l = geometry.point_line_sq(p_F, J_F, l_con)
     # placement: U_F
     leg_path = problem.guide.feet[call.foot]
-    U, J_U = foot_potential_and_jacobian(p_F, J_F, leg_path, problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma)
+    U, g_U = jax.value_and_grad(foot_potential)(p_F, leg_path, problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma)
+    J_U = g_U @ J_F
+
+    # shifting: the torso position → p* (a vector task: no squared-distance stall)
+    e_S, J_S = _shift_error(call, q)
 
     def pick(lift, trans, place):
         return jnp.where(stage == LIFT, lift, jnp.where(stage == TRANSITION, trans, place))
 
-    row0_J = pick(J_L, J_c, J_U)
-    row0_e = pick(D_L, d_c, U)
-    row1_J = jnp.where((stage == TRANSITION) & ~inside, J_l, zero[0])
-    row1_e = jnp.where((stage == TRANSITION) & ~inside, D_l, zero[1])
-    return jnp.stack([row0_J, row1_J]), eta_o * jnp.stack([row0_e, row1_e]), U
+    v = p.task_speed
+    outside = (stage == TRANSITION) & ~inside
+    sq_grad = lambda D: 2.0 * jnp.sqrt(jnp.maximum(D, 0.0))  # ‖∇D‖ of a squared distance
+    row0 = pick(_capped(eta_o * D_L, sq_grad(D_L), v), _capped(eta_o * d_c, 1.0, v),
+                _capped(eta_o * U, jnp.linalg.norm(g_U), v))
+    J = jnp.stack([pick(J_L, J_c, J_U), jnp.where(outside, J_l, zero[0]), zero[0]])
+    e = jnp.stack([row0, jnp.where(outside, _capped(eta_o * D_l, sq_grad(D_l), v), zero[1]), zero[1]])
+    e_S = eta_o * e_S * jnp.minimum(1.0, v / jnp.maximum(eta_o * jnp.linalg.norm(e_S), 1e-300))
+    shifting = stage == SHIFT
+    J = jnp.where(shifting, J_S, J)
+    e = jnp.where(shifting, e_S, e)
+    return J, e, U
 
 
 def _lift_done(problem, call, kin):
@@ -347,9 +386,30 @@ def _transition_done(problem, call, kin):
     return inside & near
 
 
-def _advance(problem, call, kin, stage):
-    stage = jnp.where((stage == LIFT) & _lift_done(problem, call, kin), TRANSITION, stage)
-    return jnp.where((stage == TRANSITION) & _transition_done(problem, call, kin), PLACE, stage)
+def _shift_done(problem, call, q, stall, steps):
+    p = problem.params
+    near = jnp.sum(_shift_error(call, q)[0] ** 2) <= p.shift_tol**2
+    return near | (stall >= p.place_stall) | (steps >= p.shift_steps)
+
+
+def _advance(problem, call, s):
+    """The stage of the next step from state ``s`` (stages whose criterion holds are skipped)."""
+    stage = s.stage
+    stage = jnp.where((stage == LIFT) & _lift_done(problem, call, s.kin), SHIFT, stage)
+    # a stage entered now has no stall history yet
+    stall = jnp.where(stage == s.stage, s.stall, 0)
+    stage = jnp.where((stage == SHIFT) & _shift_done(problem, call, s.q, stall, s.stage_steps[SHIFT]), TRANSITION, stage)
+    return jnp.where((stage == TRANSITION) & _transition_done(problem, call, s.kin), PLACE, stage)
+
+
+def _stage_potential(problem, call, q, kin, jac, stage):
+    """What a stalled step fails to lower: ‖p − p*‖² when shifting, U_F otherwise (m²)."""
+    p = problem.params
+    U = foot_potential_and_jacobian(
+        kin.feet[call.foot], jac.feet[call.foot], problem.guide.feet[call.foot],
+        problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma,
+    )[0]
+    return jnp.where(stage == SHIFT, jnp.sum(_shift_error(call, q)[0] ** 2), U)
 
 
 def _valid(problem, call, q, kin, jac, stage, inside=None):
@@ -420,7 +480,10 @@ def _drift(problem, call, q_plus, stage, eta_o, tau):
 
 def _step(problem: Problem, call: _Call, s: _State) -> _State:
     p, robot = problem.params, problem.robot
-    stage = _advance(problem, call, s.kin, s.stage)
+    stage = _advance(problem, call, s)
+    entered = stage != s.stage
+    U_prev = jnp.where(entered, jnp.inf, s.U_prev)
+    stall_prev = jnp.where(entered, 0, s.stall)
     eta_o = p.tau_eta / s.tau
 
     rows, _, _, inside = _rows(problem, call, s.q, s.kin, s.jac, stage)
@@ -437,13 +500,11 @@ def _step(problem: Problem, call: _Call, s: _State) -> _State:
     kin_new, jac_new = kinematics_and_jacobians(robot, q_new)
     valid = qp_ok & drift_ok & _valid(problem, call, q_new, kin_new, jac_new, stage, inside)
 
-    # placement convergence on the accepted step
-    U_new = foot_potential_and_jacobian(
-        kin_new.feet[call.foot], jac_new.feet[call.foot], problem.guide.feet[call.foot],
-        problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma,
-    )[0]
-    stalled = (stage == PLACE) & (s.U_prev - U_new < p.place_tol)
-    stall = jnp.where(valid, jnp.where(stalled, s.stall + 1, 0), s.stall)
+    # shifting / placement convergence on the accepted step
+    tracked = (stage == SHIFT) | (stage == PLACE)
+    U_new = _stage_potential(problem, call, q_new, kin_new, jac_new, stage)
+    stalled = tracked & (U_prev - U_new < p.place_tol)
+    stall = jnp.where(valid, jnp.where(stalled, stall_prev + 1, 0), stall_prev)
 
     accept = valid
     q = jnp.where(accept, q_new, s.q)
@@ -457,12 +518,17 @@ def _step(problem: Problem, call: _Call, s: _State) -> _State:
     stage_steps = s.stage_steps.at[stage].add(accept.astype(s.stage_steps.dtype))
     tau = jnp.where(accept, p.tau_max, s.tau - p.delta_tau)
 
-    limits = jnp.array([p.lift_steps, p.transition_steps, p.place_steps])
+    # the lifting and transition limits are failures; shifting just ends (_advance)
+    limits = jnp.array([p.lift_steps, p.shift_steps + 1, p.transition_steps, p.place_steps])
     place_end = (stage == PLACE) & ((stall >= p.place_stall) | (stage_steps[PLACE] >= p.place_steps))
     status = s.status
     status = jnp.where(~qp_ok & (res.status != QPStatus.MAX_ITER), PostureStatus.QP_FAILURE, status)
-    status = jnp.where(~accept & (tau < p.tau_min - 1e-12), PostureStatus.TAU_MIN, status)
-    status = jnp.where((stage < PLACE) & (stage_steps[jnp.minimum(stage, 2)] >= limits[jnp.minimum(stage, 2)]), PostureStatus.STEP_LIMIT, status)
+    # no valid step down to τ_min fails the call — except when shifting, which just ends
+    blocked = ~accept & (tau < p.tau_min - 1e-12)
+    shift_blocked = blocked & (stage == SHIFT)
+    stall = jnp.where(shift_blocked, p.place_stall, stall)
+    status = jnp.where(blocked & ~shift_blocked, PostureStatus.TAU_MIN, status)
+    status = jnp.where((stage < PLACE) & (stage_steps[stage] >= limits[stage]), PostureStatus.STEP_LIMIT, status)
     status = jnp.where(accept & (length >= T), PostureStatus.TRAJECTORY_FULL, status)
     status = jnp.where(s.attempts + 1 >= p.max_attempts, PostureStatus.STEP_LIMIT, status)
     # the end of placement decides success, unless something else failed first
@@ -471,10 +537,10 @@ def _step(problem: Problem, call: _Call, s: _State) -> _State:
                        jnp.where(in_contact, PostureStatus.SUCCESS, PostureStatus.NOT_IN_CONTACT), status)
     warm = jnp.where(accept & qp_ok, jnp.concatenate([res.qd, res.s]), s.warm)
     return _State(
-        q=q, kin=kin, jac=jac, stage=stage, stage_steps=stage_steps, tau=jnp.where(accept, p.tau_max, tau),
+        q=q, kin=kin, jac=jac, stage=stage, stage_steps=stage_steps, tau=jnp.where(accept | shift_blocked, p.tau_max, tau),
         status=status.astype(s.status.dtype), traj=traj, traj_stage=traj_stage, length=length,
         attempts=s.attempts + 1, qp_solves=s.qp_solves + 2, backoffs=s.backoffs + (~accept).astype(s.backoffs.dtype),
-        U_prev=jnp.where(accept & (stage == PLACE), U_new, s.U_prev), stall=stall, warm=warm,
+        U_prev=jnp.where(accept & tracked, U_new, U_prev), stall=stall, warm=warm,
     )
 
 
@@ -507,7 +573,7 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
     status0 = jnp.where(ok_start & ~call.without_foi.feasible, PostureStatus.NO_SUPPORT, status0)
     n_rows = _rows(problem, call, q0, kin, jac, LIFT)[0].W.shape[0]
     s0 = _State(
-        q=q0, kin=kin, jac=jac, stage=jnp.asarray(LIFT), stage_steps=jnp.zeros(3, jnp.int32),
+        q=q0, kin=kin, jac=jac, stage=jnp.asarray(LIFT), stage_steps=jnp.zeros(4, jnp.int32),
         tau=jnp.asarray(p.tau_max, q0.dtype), status=jnp.asarray(status0, jnp.int32),
         traj=jnp.tile(q0, (T, 1)), traj_stage=jnp.zeros(T, jnp.int32), length=jnp.asarray(1, jnp.int32),
         attempts=jnp.asarray(0, jnp.int32), qp_solves=jnp.asarray(0, jnp.int32),
@@ -564,8 +630,9 @@ _POSTURE_FIELDS = {
     "foot_clearance": cfg.Float(min=0.0), "balance_margin": cfg.Float(min=0.0),
     "tilt_max": cfg.Float(positive=True, max=3.14159), "tilt_buffer": _P, "contact_height": _P,
     "tau_max": _P, "tau_min": _P, "delta_tau": _P, "tau_eta": cfg.Float(positive=True, max=1.0),
-    "lam": cfg.Float(min=0.0), "alpha": cfg.Float(min=0.0), "beta": cfg.Float(min=0.0),
-    "gamma": cfg.Float(min=0.0), "lift_steps": _I, "transition_steps": _I, "place_steps": _I,
+    "task_speed": _P, "lam": cfg.Float(min=0.0), "alpha": cfg.Float(min=0.0), "beta": cfg.Float(min=0.0),
+    "gamma": cfg.Float(min=0.0), "lift_steps": _I, "shift_steps": cfg.Int(min=0), "shift_tol": _P,
+    "transition_steps": _I, "place_steps": _I,
     "max_attempts": _I, "place_tol": cfg.Float(min=0.0), "place_stall": _I,
     "trajectory_length": cfg.Int(min=2), "contact_rows": cfg.Str(choices=("linear", "squared")),
     "blocking": cfg.Table(cfg.Nullable(cfg.Str())),

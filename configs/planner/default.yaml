@@ -19,16 +19,20 @@ posture:
   tau_min: 0.02         # τ_min: no valid step down to here fails the call (s)
   delta_tau: 0.02       # back-off Δτ (s)
   tau_eta: 0.5          # η_o = τ_η / τ (so η_o τ = τ_η ≤ 1)
+  task_speed: 0.2       # a task asks its point (CoM, foot, torso) for at most this speed (m/s)
   lam: 0.05             # damping λ of (7)
   alpha: 10.0           # slack weight α of (7)
   beta: 1.0             # β of U_F (distance to the guide path)
   gamma: 0.5            # γ of U_F (progress along the guide path)
   lift_steps: 60        # evaluation limits: accepted steps per stage
+  shift_steps: 40       # shifting stage (ours, not the paper's): at most this many steps moving
+                        # the torso to its place on the torso guide; 0 = no shifting stage
+  shift_tol: 0.005      # shifting ends this close to that place (m), or on a stall
   transition_steps: 150
   place_steps: 150
   max_attempts: 800     # QP (6) solves per call, accepted or backed off
-  place_tol: 1.0e-7     # a placement step that lowers U_F by less than this (m²) "stalls"
-  place_stall: 5        # consecutive stalled steps that end placement
+  place_tol: 1.0e-7     # a placement (shifting) step that lowers U_F (‖p − p*‖²) by less than this (m²) "stalls"
+  place_stall: 5        # consecutive stalled steps that end placement (shifting)
   trajectory_length: 400  # samples kept per call
   contact_rows: linear  # linear: (11) as the inscribed cube, (17) as a slab; squared: as printed
   blocking:             # §4.3: a foot may not cross in front of its blocking foot
