@@ -30,6 +30,7 @@ SWEEP = {
     "lam": [0.02, 0.05, 0.1],
     "alpha": [1.0, 10.0, 100.0],
     "contact_rows": ["linear", "squared"],
+    "task_speed": [0.1, 0.2, 1000.0],  # 1000 m/s: effectively uncapped (the paper's η_o x̃)
 }
 
 

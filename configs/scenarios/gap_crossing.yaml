@@ -9,8 +9,8 @@
 # legs are kept out of the gap's side walls (Π_obj(q) picks top or side faces).
 name: gap_crossing
 description: >
-  A 0.26 m gap in the floor, wider than the 0.23 m body: every foot steps across it and
-  the torso ends 0.55 m ahead, past the gap.
+  A 0.26 m gap in the floor, wider than the 0.23 m body: the torso ends 0.55 m ahead,
+  over the far edge, which needs the front and middle feet across the gap.
 friction: 0.7
 surfaces:
   floor_start: {centre: [-0.1, 0.0, 0.0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.45, 0.45]}
