@@ -154,14 +154,15 @@ def test_unreachable_goal_is_a_failed_plan(tmp_path):
 
 @pytest.fixture(scope="module")
 def wall():
-    """wall_walking at small settings: the goal moved to 0.2 m ahead, where the left
-    feet run out of floor (the pit starts at x = 0.35), 16 steps at most."""
+    """wall_walking at its goal (0.5 m ahead, past the pit's start) from the start of
+    seed 3, the shortest of the five measured (8 steps, docs/planner_results.md), with at
+    most 16 steps. (A goal of 0.2 m, used before the shifting stage, is now reached with
+    every foot still on the floor.)"""
     sc = scm.load_scenario("wall_walking")
-    sc = dataclasses.replace(sc, goal=np.array([0.2, 0.0, 0.0997]), goal_tolerance=0.06)
-    return sc, plan(sc, seed=0, max_steps=16)
+    return sc, plan(sc, seed=3, max_steps=16)
 
 
-@pytest.mark.slow  # ~5 min on 2 cores: over the CI budget (see docs/planner_results.md)
+@pytest.mark.slow  # ~2.5 min on 2 cores (70 s compile + ~70 s plan): CI is ~16.5 of its 20 min
 def test_wall_walking_small_reaches_the_goal_on_the_wall(wall):
     sc, p = wall
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]

@@ -38,7 +38,7 @@ from vfi_jax import config as cfg
 from vfi_jax import constraints as C
 from vfi_jax import dq, geometry
 from vfi_jax.environment import Environment, active_obstacles, contact_line, plane_distance
-from vfi_jax.guide import GuidePath, desired_orientation, foot_potential, foot_potential_and_jacobian, torso_target
+from vfi_jax.guide import GuidePath, desired_orientation, foot_potential, torso_target
 from vfi_jax.qp import Status as QPStatus
 from vfi_jax.qp import default_tolerance, solve_posture_qp
 from vfi_jax.robot import POS, ROT, Robot, integrate_configuration, kinematics_and_jacobians
@@ -402,13 +402,11 @@ def _advance(problem, call, s):
     return jnp.where((stage == TRANSITION) & _transition_done(problem, call, s.kin), PLACE, stage)
 
 
-def _stage_potential(problem, call, q, kin, jac, stage):
+def _stage_potential(problem, call, q, kin, stage):
     """What a stalled step fails to lower: ‖p − p*‖² when shifting, U_F otherwise (m²)."""
     p = problem.params
-    U = foot_potential_and_jacobian(
-        kin.feet[call.foot], jac.feet[call.foot], problem.guide.feet[call.foot],
-        problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma,
-    )[0]
+    U = foot_potential(kin.feet[call.foot], problem.guide.feet[call.foot],
+                       problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma)
     return jnp.where(stage == SHIFT, jnp.sum(_shift_error(call, q)[0] ** 2), U)
 
 
@@ -502,7 +500,7 @@ def _step(problem: Problem, call: _Call, s: _State) -> _State:
 
     # shifting / placement convergence on the accepted step
     tracked = (stage == SHIFT) | (stage == PLACE)
-    U_new = _stage_potential(problem, call, q_new, kin_new, jac_new, stage)
+    U_new = _stage_potential(problem, call, q_new, kin_new, stage)
     stalled = tracked & (U_prev - U_new < p.place_tol)
     stall = jnp.where(valid, jnp.where(stalled, stall_prev + 1, 0), stall_prev)
 
@@ -595,9 +593,7 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
         in_contact=stance.in_contact,
         surface=jnp.where(success, stance.surface.at[foot].set(surface.astype(stance.surface.dtype)), stance.surface),
     )
-    U = foot_potential_and_jacobian(
-        p_F, s.jac.feet[foot], problem.guide.feet[foot], problem.guide.n_feet_waypoints[foot], p.beta, p.gamma
-    )[0]
+    U = foot_potential(p_F, problem.guide.feet[foot], problem.guide.n_feet_waypoints[foot], p.beta, p.gamma)
     traj = jnp.where((jnp.arange(T) < s.length)[:, None], s.traj, s.q)
     return PostureResult(
         status=s.status, success=success, q=s.q, stance=new, trajectory=traj,
