@@ -2,10 +2,25 @@
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
+import os
 
-import vfi_jax  # noqa: F401  (enables float64)
+os.environ.setdefault("MUJOCO_GL", "egl")  # before any test module imports mujoco (rendering tests)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import vfi_jax  # noqa: F401, E402  (enables float64)
+
+
+@pytest.fixture(scope="session")
+def flat():
+    """(scenario, plan) of flat_ground, seed 0: planned once for the whole session
+    (test_planner and test_sim check it)."""
+    from vfi_jax import scenario as scm
+    from vfi_jax.planner import plan
+
+    sc = scm.load_scenario("flat_ground")
+    return sc, plan(sc, seed=0)
 
 
 @pytest.fixture

@@ -6,7 +6,6 @@ equilibrium LP (scipy HiGHS). All plans of one scenario share one compiled ``exp
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -20,12 +19,6 @@ from vfi_jax.environment import boundary_planes
 from vfi_jax.planner import Move, PlanStatus, plan
 
 K = 8  # friction-pyramid edges, the library's documented convention (docs/posture.md)
-
-
-@pytest.fixture(scope="module")
-def flat():
-    sc = scm.load_scenario("flat_ground")
-    return sc, plan(sc, seed=0)
 
 
 def _balanced(com_xy, points, normals, mu, cap):

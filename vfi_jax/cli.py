@@ -31,6 +31,80 @@ def _cmd_export_mjcf(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export_scene(args: argparse.Namespace) -> int:
+    from vfi_jax.scenario import load_scenario
+    from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
+
+    sc = load_scenario(args.scenario)
+    xml = scene_to_mjcf(sc, load_sim_config(args.config))
+    out = Path(args.output or f"{sc.name}.xml")
+    tmp = out.with_name(out.name + ".partial")
+    tmp.write_text(xml)
+    tmp.replace(out)
+    print(f"wrote {out} ({sc.name}: {len(sc.surfaces)} contact patches, the robot with 18 position servos)")
+    return 0
+
+
+def _load_plan_arg(path):
+    """A plan directory or file; missing files are bad input (OSError → exit 2)."""
+    from vfi_jax.io import load_plan
+
+    p = Path(path)
+    if not p.exists():
+        raise OSError(f"{path}: no such plan (expected a directory holding plan.npz and plan.json, or one of them)")
+    try:
+        return load_plan(path)
+    except ValueError as err:  # an npz without the schema's arrays
+        raise OSError(str(err)) from None
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from vfi_jax.scenario import load_scenario
+    from vfi_jax.sim.report import validate_plan, write_report
+    from vfi_jax.sim.scene import load_sim_config
+
+    plan = _load_plan_arg(args.plan)
+    sc = load_scenario(args.scenario) if args.scenario else None
+    report = validate_plan(plan, sc, load_sim_config(args.config), physics=not args.no_physics)
+    report["plan"] = str(args.plan)
+    report["summary"] = report["summary"].replace(f"{plan.meta['scenario']} seed {plan.meta['seed']}", str(args.plan), 1)
+    plan_dir = Path(args.plan) if Path(args.plan).is_dir() else Path(args.plan).parent
+    out = write_report(report, args.report or plan_dir / "validation.json")
+    if not args.quiet:
+        for c in report["checks"]:
+            print(f"  {'ok  ' if c['passed'] else 'FAIL'} {c['name']:20s} worst {c['worst']:.4g} {c['unit']} "
+                  f"(tolerance {c['tolerance']:.4g})")
+        print(f"  wrote {out}")
+    print(report["summary"])
+    return 0 if report["verdict"] == "PASS" else EXIT_PLAN_FAILED
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from vfi_jax.scenario import load_scenario
+    from vfi_jax.sim.report import plan_scenario
+    from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
+
+    plan = _load_plan_arg(args.plan)
+    if args.width % 2 or args.height % 2 or args.width < 16 or args.height < 16:
+        print(f"vfi-jax: error: --width and --height must be even and ≥ 16, got {args.width}x{args.height}",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    import mujoco
+
+    from vfi_jax.sim.render import render_plan
+
+    sc = load_scenario(args.scenario) if args.scenario else plan_scenario(plan)
+    sim = load_sim_config(args.config)
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
+    plan_dir = Path(args.plan) if Path(args.plan).is_dir() else Path(args.plan).parent
+    out = Path(args.out) if args.out else plan_dir / "render"
+    files = render_plan(plan, model, sc, sim, out, width=args.width, height=args.height, fps=args.fps,
+                        speed=args.speed, overlay=args.overlay, video=not args.no_video)
+    print(f"wrote {len(files)} files to {out} ({sum(f.suffix == '.png' for f in files)} keyframes"
+          + ("" if args.no_video else ", plan.mp4") + ")")
+    return 0
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from vfi_jax.scenario import builtin_scenarios, load_scenario
 
@@ -112,6 +186,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figure", action="store_true", help="skip plan.png")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_plan)
+
+    p = sub.add_parser("export-scene", help="export a scenario (robot, patches, obstacles, servos) as MJCF")
+    p.add_argument("scenario", nargs="?", default="flat_ground", help="built-in scenario name or YAML")
+    p.add_argument("-o", "--output", default=None, help="output MJCF path (default: <scenario>.xml)")
+    p.add_argument("--config", default=None, help="simulation settings YAML (default: configs/sim/default.yaml)")
+    p.set_defaults(func=_cmd_export_scene)
+
+    p = sub.add_parser("validate", help="check a saved plan with MuJoCo: kinematics, contacts, balance, physics")
+    p.add_argument("plan", help="a plan directory, or its plan.npz / plan.json")
+    p.add_argument("--scenario", default=None, help="scenario name or YAML (default: the plan's own)")
+    p.add_argument("--config", default=None, help="simulation settings YAML (default: configs/sim/default.yaml)")
+    p.add_argument("--no-physics", action="store_true", help="kinematic checks only, no physics replay")
+    p.add_argument("--report", default=None, help="JSON report path (default: <plan dir>/validation.json)")
+    p.add_argument("-q", "--quiet", action="store_true", help="print the verdict line only")
+    p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("render", help="render a saved plan offscreen: keyframe PNGs and an MP4")
+    p.add_argument("plan", help="a plan directory, or its plan.npz / plan.json")
+    p.add_argument("--out", default=None, help="output directory (default: <plan dir>/render)")
+    p.add_argument("--scenario", default=None, help="scenario name or YAML (default: the plan's own)")
+    p.add_argument("--config", default=None, help="simulation settings YAML (default: configs/sim/default.yaml)")
+    p.add_argument("--width", type=int, default=640, help="image width in pixels, even (default 640)")
+    p.add_argument("--height", type=int, default=480, help="image height in pixels, even (default 480)")
+    p.add_argument("--fps", type=int, default=30, help="video frame rate (default 30)")
+    p.add_argument("--speed", type=float, default=4.0, help="video speed-up over the replay timing (default 4)")
+    p.add_argument("--overlay", action="store_true", help="draw contact points and support regions")
+    p.add_argument("--no-video", action="store_true", help="keyframes only")
+    p.set_defaults(func=_cmd_render)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=_cmd_scenarios)

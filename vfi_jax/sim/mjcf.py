@@ -74,14 +74,20 @@ def _geoms(robot: Robot, b: int) -> list[str]:
     return out
 
 
-def robot_to_mjcf(robot: Robot) -> str:
-    """The MJCF XML text of ``robot`` (see the module docstring for the mapping)."""
+def robot_to_mjcf(robot: Robot, *, head=(), world=(), tail=()) -> str:
+    """The MJCF XML text of ``robot`` (see the module docstring for the mapping).
+
+    ``head``, ``world`` and ``tail`` are extra XML lines (for scenes, ``vfi_jax.sim.scene``):
+    after ``<compiler>`` (options, defaults, assets), in ``<worldbody>`` before the torso
+    (lights, environment geoms), and after ``</worldbody>`` (actuators)."""
     home = np.asarray(home_configuration(robot))
     dh = {k: np.asarray(getattr(robot, f"dh_{k}")) for k in ("theta", "d", "a", "alpha")}
     lines = [
         f'<mujoco model="{robot.name}">',
         '  <compiler angle="radian" eulerseq="xyz" autolimits="true"/>',
+        *(f"  {h}" for h in head),
         "  <worldbody>",
+        *(f"    {w}" for w in world),
         f'    <body name="torso" pos="{_f(home[POS])}">',
         '      <freejoint name="root"/>',
         f"      {_inertial(robot, 0)}",
@@ -119,6 +125,7 @@ def robot_to_mjcf(robot: Robot) -> str:
     lines += [
         "    </body>",
         "  </worldbody>",
+        *(f"  {t}" for t in tail),
         "  <keyframe>",
         f'    <key name="home" qpos="{_f(qpos_from_q(home))}"/>',
         "  </keyframe>",

@@ -1,0 +1,30 @@
+# MuJoCo scene, validation and physics-replay settings (docs/validation.md explains and
+# justifies each number; `vfi-jax validate --config FILE` takes another file of this form).
+scene:
+  timestep: 0.001          # s, MuJoCo integration step (implicitfast)
+  patch_thickness: 0.01    # m, contact patches are slabs this thick behind their plane
+  bounds_margin: 0.5       # m, unbounded obstacle solids are clipped to the scene's box + this
+actuator:                  # position servos like Dynamixel MX-64 (Corin's joints)
+  kp: 30.0                 # N m/rad, position gain
+  force_limit: 6.0         # N m, MX-64 stall torque at 12 V
+  damping: 0.3             # N m s/rad, joint damping (servo back-EMF)
+  armature: 0.004          # kg m², reflected rotor inertia (gear ratio 200)
+kinematic:
+  foot_penetration: 0.0      # m, beyond R_sphere (plan.json sliding_radius), allowed for feet
+  link_penetration: 0.001    # m, allowed for every other robot geom
+  surface_tol: 1.0e-6        # m, stance point off its surface plane / outside its boundary
+  joint_tol: 1.0e-9          # rad, beyond the joint range
+  drift_tol: 1.0e-6          # m, contact feet beyond R_sphere of their stance points
+  balance_tol: 1.0e-6        # m, CoM outside the support region (L1 distance)
+replay:
+  joint_speed: 0.5         # rad/s, fastest joint while tracking the plan
+  torso_speed: 0.03        # m/s, fastest torso motion while tracking the plan
+  settle_s: 1.0            # s, holding the start posture before tracking
+  hold_s: 1.0              # s, holding the final posture after tracking
+  torso_position_tol: 0.02 # m, torso position error to the plan at any sample
+  torso_angle_tol: 0.1     # rad, torso orientation error to the plan at any sample
+  slip_tol: 0.01           # m, a planned contact's foot moving while it is a contact
+  preload: 0.001           # m, holding feet are pressed this far into their surface
+  keep_period: 0.01        # s, period of the contact-keeping loop
+  keep_gain: 0.5           # fraction of a holding foot's gap closed per period
+  keep_max_nz: 0.7         # contacts with a steeper normal (n_z ≤ this, e.g. walls) are kept pressed

@@ -1,0 +1,260 @@
+"""MuJoCo scenes, the independent plan validator, the physics replay and rendering.
+
+Oracles: MuJoCo itself (collisions, kinematics), SciPy's convex hull for the support
+region on flat ground, the test-suite's own equilibrium LP (conftest) for the balance
+margin, and hand-built corrupted plans that must fail with the right check named."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull
+
+from conftest import contact_wrench_matrix
+from vfi_jax import cli
+from vfi_jax import environment as envm
+from vfi_jax import io as pio
+from vfi_jax import scenario as scm
+from vfi_jax.sim.report import validate_plan
+from vfi_jax.sim.scene import load_sim_config, obstacle_solids, scene_to_mjcf
+from vfi_jax.sim.validate import balance_margin, qpos_of, support_region
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return load_sim_config()
+
+
+def _failed(report):
+    return {c["name"] for c in report["checks"] if not c["passed"]}
+
+
+def _check(report, name):
+    return next(c for c in report["checks"] if c["name"] == name)
+
+
+# --- scenes -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", scm.builtin_scenarios())
+def test_every_scenario_exports_a_scene_whose_start_touches_without_penetrating(name, sim):
+    sc = scm.load_scenario(name)
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
+    assert model.nu == 18 and model.nq == 25
+    for s, sname in zip(sc.surfaces, sc.surface_names):
+        g = model.geom(f"surface_{sname}")
+        assert g.friction[0] == pytest.approx(s.friction) and g.priority[0] == 1
+        np.testing.assert_allclose(model.site(f"surface_{sname}").pos, np.mean(s.vertices, axis=0), atol=1e-12)
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_of(scm.start_configuration(sc, 0))
+    mujoco.mj_forward(model, data)
+    depth = [-c.dist for c in data.contact[:data.ncon]]
+    assert max(depth, default=0.0) <= 1e-9
+    # each start foot touches a patch geom: MuJoCo's distance from the foot sphere is ~0
+    for leg in sc.robot.leg_names:
+        foot = model.geom(f"{leg}_foot").id
+        d = min(mujoco.mj_geomDistance(model, data, foot, model.geom(f"surface_{n}").id, 0.1, None)
+                for n in sc.surface_names)
+        assert abs(d) <= 1e-6, (leg, d)
+
+
+def test_obstacle_solids_are_the_faces_halfspace_intersections(rng):
+    # a box obstacle (six faces → one solid) and a tilted half-space clipped to the bounds
+    box = envm.box_obstacle([0.0, 0.0, 0.0], [0.2, 0.1, 0.3], "b")
+    n = np.array([0.3, 0.0, 1.0]) / np.linalg.norm([0.3, 0.0, 1.0])
+    tilted = envm.Face(n, np.zeros(3), (), "slope")
+    lo, hi = np.array([-1.0, -1, -1]), np.array([1.0, 1, 1])
+    solids = obstacle_solids(box + [tilted], lo, hi)
+    assert len(solids) == 2
+    b = solids[0]
+    np.testing.assert_allclose(b.min(axis=0), [0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(b.max(axis=0), [0.2, 0.1, 0.3], atol=1e-12)
+    # the tilted solid: every vertex behind the plane and in the bounds, and the volume of
+    # the hull equals the fraction of random points of the box that are behind the plane
+    v = solids[1]
+    assert np.all(v @ n <= 1e-9) and np.all(v >= lo - 1e-9) and np.all(v <= hi + 1e-9)
+    x = rng.uniform(lo, hi, size=(200_000, 3))
+    frac = np.mean(x @ n <= 0)
+    assert ConvexHull(v).volume == pytest.approx(frac * 8.0, rel=0.01)
+
+
+# --- the balance LP -----------------------------------------------------------------
+
+
+def test_support_region_on_flat_ground_is_the_convex_hull_of_the_feet(rng):
+    for _ in range(5):
+        pts = np.c_[rng.uniform(-0.3, 0.3, size=(5, 2)), np.zeros(5)]
+        region = support_region(pts, np.tile([0, 0, 1.0], (5, 1)), [2.0] * 5, n_directions=64)
+        hull = ConvexHull(pts[:, :2])
+        assert ConvexHull(region).volume == pytest.approx(hull.volume, rel=1e-6)
+        # every LP vertex lies on the hull's boundary
+        eq = hull.equations
+        assert np.all(np.max(region @ eq[:, :2].T + eq[:, 2], axis=1) >= -1e-9)
+
+
+def _oracle_balanced(c, pts, nrm, mu, cap=np.inf):
+    W = contact_wrench_matrix(pts, nrm, mu, 16)
+    b = np.array([0, 0, 1.0, c[1], -c[0], 0.0])
+    A_ub = np.kron(np.eye(len(pts)), np.ones(16)) if np.isfinite(cap) else None
+    r = linprog(np.zeros(W.shape[1]), A_ub=A_ub, b_ub=np.full(len(pts), cap) if A_ub is not None else None,
+                A_eq=W, b_eq=b, bounds=(0, None), method="highs")
+    return r.status == 0
+
+
+def test_balance_margin_hand_cases_and_sign_against_an_oracle_lp(rng):
+    sq = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    up = np.tile([0, 0, 1.0], (4, 1))
+    assert balance_margin([0.5, 0.5], sq, up, [0.7] * 4) == pytest.approx(0.5, abs=1e-9)
+    assert balance_margin([1.2, 0.5], sq, up, [0.7] * 4) == pytest.approx(-0.2, abs=1e-9)
+    assert balance_margin([1.2, 1.3], sq, up, [0.7] * 4) == pytest.approx(-0.5, abs=1e-9)
+    # stances between two walls with a normal-force cap (chimney-like), random CoMs
+    agree = 0
+    for _ in range(40):
+        y = 0.25
+        pts = np.array([[x, s * y, z] for x, s, z in zip(rng.uniform(-0.2, 0.2, 4), [1, 1, -1, -1],
+                                                         rng.uniform(0.0, 0.1, 4))])
+        nrm = np.array([[0, -s, 0.0] for s in [1, 1, -1, -1]])
+        c = rng.uniform(-0.3, 0.3, 2)
+        m = balance_margin(c, pts, nrm, [1.0] * 4, cap=1.5)
+        inside = _oracle_balanced(c, pts, nrm, [1.0] * 4, cap=1.5)
+        assert (m >= -1e-9) == inside, (c, m)
+        agree += 1
+    assert agree == 40
+
+
+# --- the validator on a real plan ---------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def flat_report(flat, sim):
+    sc, p = flat
+    return validate_plan(p, sc, sim, physics=True)
+
+
+def test_the_flat_ground_plan_passes_validation_and_the_physics_replay(flat_report):
+    assert flat_report["verdict"] == "PASS", flat_report["summary"]
+    names = [c["name"] for c in flat_report["checks"]]
+    assert names == ["contact_drift", "contact_on_surface", "penetration", "joint_limits", "unit_quaternion",
+                     "balance", "simulation", "torso_position", "torso_orientation", "contact_slip"]
+    assert _check(flat_report, "balance")["worst"] > 0.0  # strictly inside
+    assert _check(flat_report, "simulation")["worst"] > 1.0  # simulated seconds
+
+
+def _corrupted(p, **arrays):
+    d = {k: getattr(p, k) for k in p.ARRAYS}
+    d.update(arrays)
+    return type(p)(**d, meta=p.meta)
+
+
+def _mid_contact_foot(p):
+    i = len(p.step) // 2
+    k = int(p.step[i])
+    before = k if p.move[k] != 2 else k + 1
+    f = next(f for f in range(6) if f != p.foot_of_interest[k] and p.stance_in_contact[before, f])
+    return i, k, before, f
+
+
+def test_a_contact_foot_moved_5_cm_fails_contact_drift(flat, sim):
+    sc, p = flat
+    _, _, before, f = _mid_contact_foot(p)
+    sp = p.stance_points.copy()
+    sp[before, f] += [0.05, 0.0, 0.0]  # the stance says the foot is 5 cm ahead of where it is
+    r = validate_plan(_corrupted(p, stance_points=sp), sc, sim, physics=False)
+    assert "contact_drift" in _failed(r)
+    assert _check(r, "contact_drift")["worst"] == pytest.approx(0.05, abs=0.005)
+    assert _check(r, "contact_drift")["where"]["foot"] == sc.robot.leg_names[f]
+
+
+def test_a_com_outside_the_support_region_fails_balance(flat, sim):
+    sc, p = flat
+    # the same plan for a robot carrying its trunk mass 0.5 m ahead: only balance breaks
+    robot = dataclasses.replace(sc.robot, body_com=sc.robot.body_com.at[0].set(np.array([0.5, 0.0, 0.0])))
+    r = validate_plan(p, dataclasses.replace(sc, robot=robot), sim, physics=False)
+    assert _failed(r) == {"balance"}
+    assert _check(r, "balance")["worst"] < -0.05
+
+
+def _move_foot(model, q, f, leg, delta, iters=20):
+    """q with foot f (named leg) moved by delta (m) through its own leg's three joints
+    (Gauss-Newton on MuJoCo's site Jacobian; the torso and other legs unchanged)."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_of(q)
+    site = model.site(f"foot_{leg}").id
+    mujoco.mj_kinematics(model, data)
+    target = data.site_xpos[site] + delta
+    jac = np.zeros((3, model.nv))
+    for _ in range(iters):
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_jacSite(model, data, jac, None, site)
+        step = np.linalg.lstsq(jac[:, 6 + 3 * f:9 + 3 * f], target - data.site_xpos[site], rcond=None)[0]
+        data.qpos[7 + 3 * f:10 + 3 * f] += step
+    out = np.asarray(q, float).copy()
+    out[7:] = data.qpos[7:]
+    return out
+
+
+def test_a_foot_pushed_2_cm_into_the_floor_fails_penetration(flat, sim):
+    sc, p = flat
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
+    i, _, _, f = _mid_contact_foot(p)
+    q = p.q.copy()
+    q[i] = _move_foot(model, p.q[i], f, sc.robot.leg_names[f], np.array([0.0, 0.0, -0.02]))
+    r = validate_plan(_corrupted(p, q=q), sc, sim, physics=False)
+    pen = _check(r, "penetration")
+    assert not pen["passed"] and pen["where"]["sample"] == i
+    assert pen["where"]["geom"] == f"{sc.robot.leg_names[f]}_foot"
+    assert pen["where"]["depth"] == pytest.approx(0.02, abs=0.002)
+
+
+def test_a_joint_past_its_limit_fails_joint_limits(flat, sim):
+    sc, p = flat
+    q = p.q.copy()
+    i = len(q) // 3
+    q[i, 7 + 4] = float(sc.robot.joint_upper[4]) + 0.05
+    r = validate_plan(_corrupted(p, q=q), sc, sim, physics=False)
+    jl = _check(r, "joint_limits")
+    assert not jl["passed"] and jl["where"] == {"sample": i, "joint": sc.robot.joint_names[4]}
+    assert jl["worst"] == pytest.approx(0.05, abs=1e-12)
+
+
+def test_physics_replay_fails_a_plan_for_a_robot_that_cannot_follow_it(flat, sim):
+    sc, p = flat
+    # the plan replayed on a robot carrying its trunk mass 0.5 m ahead: it tips over
+    robot = dataclasses.replace(sc.robot, body_com=sc.robot.body_com.at[0].set(np.array([0.5, 0.0, 0.0])))
+    r = validate_plan(p, dataclasses.replace(sc, robot=robot), sim, physics=True)
+    assert {"torso_position", "torso_orientation"} <= _failed(r)
+    assert _check(r, "torso_orientation")["worst"] > 0.3
+
+
+# --- the commands -------------------------------------------------------------------
+
+
+def test_validate_and_render_commands(flat, tmp_path, capsys):
+    _, p = flat
+    pio.save_plan(p, tmp_path / "plan")
+    assert cli.main(["validate", str(tmp_path / "plan"), "--no-physics", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("PASS ") and (tmp_path / "plan" / "validation.json").is_file()
+    assert cli.main(["validate", str(tmp_path / "missing")]) == 2
+    assert cli.main(["render", str(tmp_path / "plan"), "--width", "161"]) == 2
+    rc = cli.main(["render", str(tmp_path / "plan"), "--out", str(tmp_path / "r"), "--width", "160",
+                   "--height", "120", "--speed", "40", "--fps", "10", "--overlay"])
+    assert rc == 0
+    from matplotlib.image import imread
+
+    pngs = sorted((tmp_path / "r").glob("keyframe_*.png"))
+    assert len(pngs) == len(p.witness_q) + 1
+    for f in pngs:
+        img = imread(f)
+        assert img.shape[:2] == (120, 160) and img[..., :3].std() > 0.01  # not blank
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "r" / "plan.mp4"))
+    meta = reader.__next__()
+    assert tuple(meta["size"]) == (160, 120)
+    assert sum(1 for _ in reader) >= 2

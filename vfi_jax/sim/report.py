@@ -1,0 +1,76 @@
+"""``vfi-jax validate``: the kinematic checks (``vfi_jax.sim.validate``) and the physics
+replay (``vfi_jax.sim.replay``) of a saved plan, as a JSON report and a one-line verdict."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from vfi_jax import io as pio
+from vfi_jax import scenario as scm
+from vfi_jax.sim.replay import replay_checks
+from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
+from vfi_jax.sim.validate import kinematic_checks
+
+
+def plan_scenario(plan):
+    """The scenario a plan was made on: its recorded source file if it still exists,
+    else the built-in scenario of its name."""
+    src = plan.meta.get("scenario_source")
+    return scm.load_scenario(src if src and Path(src).is_file() else plan.meta["scenario"])
+
+
+def validate_plan(plan, scenario=None, sim=None, physics=True) -> dict:
+    """Check ``plan`` (a Plan or a path); returns the report dict: ``verdict``
+    ("PASS"/"FAIL"), ``checks`` (each check's name, passed, worst, tolerance, unit,
+    where, detail; kinematic first, then the replay's), ``summary`` (the one-line
+    verdict), the scenario, settings and MuJoCo version."""
+    source = None
+    if not hasattr(plan, "meta"):
+        source = str(plan)
+        plan = pio.load_plan(plan)
+    scenario = scenario if scenario is not None else plan_scenario(plan)
+    sim = sim or load_sim_config()
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(scenario, sim))
+    t0 = time.perf_counter()
+    checks = kinematic_checks(plan, model, scenario, sim)
+    t1 = time.perf_counter()
+    if physics:
+        checks += replay_checks(plan, model, scenario, sim)[0]
+    t2 = time.perf_counter()
+    failed = [c for c in checks if not c.passed]
+    where = lambda c: ", ".join(f"{k} {v}" for k, v in c.where.items() if k in ("sample", "step", "stance", "foot", "geom", "joint"))  # noqa: E731
+    name = source or f"{plan.meta['scenario']} seed {plan.meta['seed']}"
+    if failed:
+        summary = f"FAIL {name}: " + "; ".join(
+            f"{c.name} {c.worst:.4g} {c.unit} > {c.tolerance:.4g} ({where(c)})" for c in failed)
+    else:
+        summary = f"PASS {name}: {len(checks)} checks" + ("" if physics else " (kinematic only)")
+    return {
+        "verdict": "FAIL" if failed else "PASS", "summary": summary, "plan": source,
+        "scenario": plan.meta["scenario"], "seed": plan.meta.get("seed"), "physics": physics,
+        "checks": [c.as_dict() for c in checks], "settings": sim.__dict__,
+        "time_s": {"kinematic": t1 - t0, "replay": t2 - t1}, "mujoco": mujoco.__version__,
+    }
+
+
+def write_report(report: dict, path) -> Path:
+    """Write the report as JSON, all or nothing (a temporary file moved into place)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".validation-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(report, f, indent=2, default=lambda o: o.item() if isinstance(o, np.generic) else str(o))
+            f.write("\n")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return path

@@ -1,0 +1,280 @@
+"""Independent checks of a saved plan with MuJoCo (``vfi-jax validate``; docs/validation.md).
+
+Kinematics, contacts and the CoM come from MuJoCo on the scene of ``vfi_jax.sim.scene``
+(not from ``vfi_jax.robot``), balance from a SciPy LP that shares no code with
+``vfi_jax.support``. The checks, each with its worst value and where it occurred:
+
+- ``contact_drift``: every contact foot (MuJoCo's ``foot_<leg>`` site) stays within
+  R_sphere (plan.json ``sliding_radius``) of its stance point's foot centre
+  p + r n, from its step's start to its end; the foot of interest is free in its own step.
+- ``contact_on_surface``: every stance contact point lies on the top face of its patch
+  geom and inside it; the stored normal is the geom's.
+- ``penetration``: no robot geom penetrates an environment geom deeper than its
+  tolerance (MuJoCo contacts): R_sphere + ``foot_penetration`` for the feet (the
+  no-sliding sphere lets a foot sink R_sphere), ``link_penetration`` for the rest.
+- ``joint_limits``: every hinge within MuJoCo's ``jnt_range``.
+- ``unit_quaternion``: ‖r‖ = 1 for the torso rotation.
+- ``balance``: MuJoCo's whole-robot CoM (``subtree_com`` of the torso) is in the support
+  region of the contacts that hold the robot at that sample (all contacts while lifting,
+  all but the foot of interest after): the worst value is the signed L1 distance to the
+  region's boundary (positive inside), from an equilibrium LP over an inscribed 16-edge
+  friction pyramid (between the planner's 8-edge pyramid and the exact cone) with the
+  scenario's per-foot normal-force cap.
+
+The physics replay (``replay``) is in ``vfi_jax.sim.replay``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from scipy.optimize import linprog
+
+from vfi_jax.sim.scene import scene_name
+
+PYRAMID_EDGES = 16
+
+
+@dataclass
+class Check:
+    """One check's outcome. ``worst`` is the value the tolerance applies to (a distance in
+    m, an angle in rad, or a count), ``where`` the sample / step / foot of that value."""
+
+    name: str
+    passed: bool
+    worst: float
+    tolerance: float
+    unit: str
+    where: dict = field(default_factory=dict)
+    detail: str = ""
+
+    def as_dict(self):
+        return dataclasses.asdict(self)
+
+
+def qpos_of(q):
+    """Our q (..., 25) = [r, p, θ] → MuJoCo qpos [p, r, θ] (NumPy; vfi_jax.sim.mjcf's layout)."""
+    q = np.asarray(q, float)
+    return np.concatenate([q[..., 4:7], q[..., 0:4], q[..., 7:]], axis=-1)
+
+
+def support_steps(plan):
+    """Per step k: (rows of the trajectory that belong to it, index of the stance that
+    holds while it runs). A forward step starts from stance k; a back-up retraces step k's
+    own motion backwards, so the stance it lifts from is the one it returns to, k + 1."""
+    out = []
+    for k in range(len(plan.witness_q)):
+        before = k if plan.move[k] != 2 else k + 1  # Move.BACKUP
+        rows = np.where(plan.step == k)[0]
+        out.append((rows[rows > 0], before))
+    return out
+
+
+# ---------------------------------------------------------------------------------
+# Balance: an equilibrium LP independent of vfi_jax.support
+# ---------------------------------------------------------------------------------
+
+
+def _wrench_columns(points, normals, mu, edges=PYRAMID_EDGES):
+    """(6, N·edges): [g; p × g] of each edge g = n + μ (cos θ t1 + sin θ t2) of each
+    contact's inscribed friction pyramid (unit weight: m g = 1)."""
+    cols = []
+    for p, n, m in zip(points, normals, mu):
+        h = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        t1 = np.cross(h, n)
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)
+        for th in 2 * np.pi * np.arange(edges) / edges:
+            g = n + m * (np.cos(th) * t1 + np.sin(th) * t2)
+            cols.append(np.r_[g, np.cross(p, g)])
+    return np.array(cols).T
+
+
+def balance_margin(com_xy, points, normals, mu, cap=np.inf):
+    """Signed L1 distance (m) of ``com_xy`` to the boundary of the support region of the
+    contacts (positive inside, negative outside; -inf if no CoM position balances).
+
+    Inside: the largest r such that the four corners com ± r x̂, com ± r ŷ (a diamond)
+    are all in equilibrium — one LP with a force distribution per corner. Outside: the
+    smallest |δx| + |δy| that moves the CoM into equilibrium. Gravity is −ẑ, the forces
+    lie in the pyramids, each foot's normal force (summed edge weights) ≤ ``cap`` m g.
+    """
+    W = _wrench_columns(points, normals, mu)
+    N, n = len(points), W.shape[1]
+    b = np.array([0.0, 0.0, 1.0, com_xy[1], -com_xy[0], 0.0])  # Σf = ẑ, Σ p×f = (c_y, −c_x, 0)
+    B = np.zeros((6, 2))
+    B[3, 1], B[4, 0] = 1.0, -1.0  # ∂b/∂c
+    capped = np.isfinite(cap)
+    corners = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], float)
+    # inside: variables [λ¹ … λ⁴, r]
+    A_eq = np.zeros((24, 4 * n + 1))
+    for j, e in enumerate(corners):
+        A_eq[6 * j:6 * j + 6, j * n:(j + 1) * n] = W
+        A_eq[6 * j:6 * j + 6, -1] = -B @ e
+    A_ub = np.c_[np.kron(np.eye(4 * N), np.ones(PYRAMID_EDGES)), np.zeros(4 * N)] if capped else None
+    r = linprog(np.r_[np.zeros(4 * n), -1.0], A_ub=A_ub, b_ub=np.full(4 * N, cap) if capped else None,
+                A_eq=A_eq, b_eq=np.tile(b, 4), bounds=(0, None), method="highs")
+    if r.status == 0:
+        return float(r.x[-1])
+    # outside: variables [λ, a1..a4] with δ = (a1 − a2, a3 − a4)
+    D = np.array([[1, -1, 0, 0], [0, 0, 1, -1]], float)
+    A_ub = np.c_[np.kron(np.eye(N), np.ones(PYRAMID_EDGES)), np.zeros((N, 4))] if capped else None
+    r = linprog(np.r_[np.zeros(n), np.ones(4)], A_ub=A_ub, b_ub=np.full(N, cap) if capped else None,
+                A_eq=np.c_[W, -B @ D], b_eq=b, bounds=(0, None), method="highs")
+    return -float(r.fun) if r.status == 0 else -np.inf
+
+
+def support_region(points, normals, mu, cap=np.inf, n_directions=32):
+    """Vertices (D, 2) of the support region of the contacts (for drawing): in each of
+    ``n_directions`` horizontal directions d, the CoM position furthest along d that is
+    still in equilibrium (one LP each, the pyramid of ``balance_margin``). Empty (0, 2)
+    if no CoM position balances."""
+    W = _wrench_columns(points, normals, mu)
+    N, n = len(points), W.shape[1]
+    B = np.zeros((6, 2))
+    B[3, 1], B[4, 0] = 1.0, -1.0
+    b0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    A_ub = np.c_[np.kron(np.eye(N), np.ones(PYRAMID_EDGES)), np.zeros((N, 2))] if np.isfinite(cap) else None
+    out = []
+    for th in 2 * np.pi * np.arange(n_directions) / n_directions:
+        d = np.array([np.cos(th), np.sin(th)])
+        r = linprog(np.r_[np.zeros(n), -d], A_ub=A_ub, b_ub=np.full(N, cap) if A_ub is not None else None,
+                    A_eq=np.c_[W, -B], b_eq=b0, bounds=[(0, None)] * n + [(-10, 10)] * 2, method="highs")
+        if r.status != 0:
+            return np.zeros((0, 2))
+        out.append(r.x[-2:])
+    return np.array(out)
+
+
+# ---------------------------------------------------------------------------------
+# The kinematic checks
+# ---------------------------------------------------------------------------------
+
+
+def _top_face(model, data, name):
+    """(outward normal (3,), a point on the patch (3,), boundary (normals (V, 3),
+    points (V, 3))) of the patch ``name``, in world coordinates, from MuJoCo's model:
+    the site ``surface_<name>`` gives the plane (its z axis the normal), the geom
+    ``surface_<name>`` the polygon (a box's top corners, or a prism mesh's vertices on
+    the plane)."""
+    site = model.site(f"surface_{name}").id
+    p0, R = data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3)
+    n, u, w = R[:, 2], R[:, 0], R[:, 1]
+    g = model.geom(f"surface_{name}")
+    gpos, gR = data.geom_xpos[g.id], data.geom_xmat[g.id].reshape(3, 3)
+    if g.type[0] == mujoco.mjtGeom.mjGEOM_BOX:
+        hx, hy, hz = g.size
+        corners = np.array([[-hx, -hy, hz], [hx, -hy, hz], [hx, hy, hz], [-hx, hy, hz]])
+        verts = gpos + corners @ gR.T
+    else:
+        adr, num = model.mesh_vertadr[g.dataid[0]], model.mesh_vertnum[g.dataid[0]]
+        v = model.mesh_vert[adr:adr + num] @ gR.T + gpos
+        v = v[np.abs((v - p0) @ n) <= 1e-9]
+        verts = v[np.argsort(np.arctan2((v - p0) @ w, (v - p0) @ u))]  # counter-clockwise about n
+    e = np.roll(verts, -1, axis=0) - verts
+    out = np.cross(e, n)
+    return n, p0, (out / np.linalg.norm(out, axis=-1, keepdims=True), verts)
+
+
+def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
+    """The kinematic checks of the module docstring on ``plan`` with the scene ``model``."""
+    tol = sim.kinematic
+    data = mujoco.MjData(model)
+    legs = plan.meta["leg_names"]
+    surfaces = plan.meta["surface_names"]
+    r_sphere = float(plan.meta["sliding_radius"])
+    sites = [model.site(f"foot_{leg}").id for leg in legs]
+    radius = np.array([model.geom(f"{leg}_foot").size[0] for leg in legs])
+    torso = model.body("torso").id
+    feet_geoms = {model.geom(f"{leg}_foot").id for leg in legs}
+    qpos = qpos_of(plan.q)
+    T = len(qpos)
+    feet = np.empty((T, len(legs), 3))
+    com = np.empty((T, 3))
+    pen = (-np.inf, {})  # (excess over tolerance, where)
+    depth_worst = 0.0
+    for t in range(T):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_fwdPosition(model, data)
+        feet[t] = data.site_xpos[sites]
+        com[t] = data.subtree_com[torso]
+        for c in data.contact[:data.ncon]:
+            g = c.geom1 if model.geom_bodyid[c.geom1] != 0 else c.geom2
+            allowed = r_sphere + tol["foot_penetration"] if g in feet_geoms else tol["link_penetration"]
+            depth_worst = max(depth_worst, -float(c.dist))
+            if -c.dist - allowed > pen[0]:
+                other = c.geom2 if g == c.geom1 else c.geom1
+                pen = (-c.dist - allowed, {"sample": t, "step": int(plan.step[t]), "geom": model.geom(g).name,
+                                           "with": model.geom(other).name, "depth": -float(c.dist),
+                                           "allowed": allowed})
+    checks = []
+    steps = support_steps(plan)
+    centres = plan.stance_points + radius[None, :, None] * plan.stance_normals
+
+    # contact drift
+    worst, where = 0.0, {}
+    for k, (rows, before) in enumerate(steps):
+        moving = plan.foot_of_interest[k]
+        for f in range(len(legs)):
+            if f == moving or not plan.stance_in_contact[before, f] or len(rows) == 0:
+                continue
+            d = np.linalg.norm(feet[rows, f] - centres[before, f], axis=-1)
+            i = int(np.argmax(d))
+            if d[i] > worst:
+                worst, where = float(d[i]), {"sample": int(rows[i]), "step": k, "foot": legs[f]}
+    checks.append(Check("contact_drift", worst <= r_sphere + tol["drift_tol"], worst, r_sphere + tol["drift_tol"], "m",
+                        where, "contact foot centre to its stance point's foot centre"))
+
+    # contact points on their surfaces
+    faces = {}
+    worst, where = 0.0, {}
+    for k in range(len(plan.stance_points)):
+        for f in range(len(legs)):
+            if not plan.stance_in_contact[k, f]:
+                continue
+            s = surfaces[plan.stance_surface[k, f]]
+            if s not in faces:
+                faces[s] = _top_face(model, data, scene_name(s))
+            n, p0, (bn, bp) = faces[s]
+            x = plan.stance_points[k, f]
+            err = max(abs((x - p0) @ n), float(np.max(np.einsum("kj,kj->k", bn, x - bp))),
+                      float(np.linalg.norm(plan.stance_normals[k, f] - n)))
+            if err > worst:
+                worst, where = err, {"stance": k, "foot": legs[f], "surface": s}
+    checks.append(Check("contact_on_surface", worst <= tol["surface_tol"], worst, tol["surface_tol"], "m", where,
+                        "off the patch plane, outside its boundary, or normal differing from the patch geom's"))
+
+    checks.append(Check("penetration", pen[0] <= 0, max(pen[0], 0.0), 0.0, "m", pen[1],
+                        f"deepest robot–environment penetration beyond its allowance (deepest overall "
+                        f"{depth_worst:.4g} m)"))
+
+    # joint limits and the unit quaternion
+    lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
+    excess = np.maximum(lo - qpos[:, 7:], qpos[:, 7:] - hi)
+    t, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
+    checks.append(Check("joint_limits", excess[t, j] <= tol["joint_tol"], max(float(excess[t, j]), 0.0),
+                        tol["joint_tol"], "rad", {"sample": int(t), "joint": model.joint(int(j) + 1).name},
+                        "beyond the hinge range"))
+    qerr = np.abs(np.linalg.norm(plan.q[:, :4], axis=-1) - 1.0)
+    checks.append(Check("unit_quaternion", qerr.max() <= 1e-9, float(qerr.max()), 1e-9, "",
+                        {"sample": int(np.argmax(qerr))}, "| ‖r‖ − 1 |"))
+
+    # balance at every sample
+    mu_of = {name: float(scenario.surfaces[i].friction) for i, name in enumerate(scenario.surface_names)}
+    cap = float(scenario.params.support.max_normal_force)
+    worst, where = np.inf, {}
+    for k, (rows, before) in enumerate(steps):
+        moving = plan.foot_of_interest[k]
+        for i in rows:
+            use = [f for f in range(len(legs)) if plan.stance_in_contact[before, f]
+                   and (plan.stage[i] == 0 or f != moving)]
+            mu = [mu_of[surfaces[plan.stance_surface[before, f]]] for f in use]
+            m = balance_margin(com[i, :2], plan.stance_points[before, use], plan.stance_normals[before, use], mu, cap)
+            if m < worst:
+                worst, where = m, {"sample": int(i), "step": k, "stage": int(plan.stage[i])}
+    checks.append(Check("balance", worst >= -tol["balance_tol"], float(worst), tol["balance_tol"], "m", where,
+                        "signed L1 distance of MuJoCo's CoM to the support region's boundary (positive inside)"))
+    return checks
