@@ -3,11 +3,15 @@
     python scripts/plan_all.py                                  # all scenarios, seeds 0-4, horizon 1
     python scripts/plan_all.py --scenarios flat_ground --horizons 1 2 3 --seeds 0 1 2
     python scripts/plan_all.py --plans-dir out/plans            # also keep every plan (for `validate`)
+    python scripts/plan_all.py --jsonl out/exp.jsonl --label h1  # one line per plan, as it finishes
 
 Each row: scenario, seed, horizon, status, executed steps, stance changes (lift + place
 = 2), planning time (compile time excluded and listed separately: one compile per
 scenario and batch size, shared by its plans), posture calls and QP solves. The JSON
 holds the rows plus the machine, versions, device and dtype (benchmarks/plan_all_*.json).
+``--jsonl`` appends each row, with ``label``, machine and versions, to a JSONL file as
+soon as its plan ends, so an interrupted experiment keeps what it finished; that is the
+experiment format ``vfi_jax.stats.load_runs`` reads (notebooks/analyse_experiment.ipynb).
 """
 
 from __future__ import annotations
@@ -53,9 +57,17 @@ def main():
     ap.add_argument("--batch-size", type=int, default=None, help="posture calls per compiled expand (default: the scenario's)")
     ap.add_argument("--plans-dir", default=None, help="save each plan under DIR/<scenario>-h<k>-s<seed>/")
     ap.add_argument("--out", default="benchmarks/plan_all_cpu.json")
+    ap.add_argument("--jsonl", default=None, help="append one JSON line per finished plan to this file")
+    ap.add_argument("--label", default="", help="label of this experiment arm, stored in each JSONL line")
     a = ap.parse_args()
     names = a.scenarios or builtin_scenarios()
     rows = []
+    d = jax.devices()[0]
+    machine = {"processor": platform.processor() or platform.machine(), "cpu_count": __import__("os").cpu_count(),
+               "platform": platform.platform(), "device": f"{d.platform} {getattr(d, 'device_kind', '')}"}
+    versions = {"vfi_jax": vfi_jax.__version__, "jax": jax.__version__, "numpy": np.__version__}
+    if a.jsonl:
+        Path(a.jsonl).parent.mkdir(parents=True, exist_ok=True)
     print(f"{'scenario':18s} {'k':>2s} {'seed':>4s} {'status':13s} {'steps':>5s} {'changes':>7s} "
           f"{'plan s':>7s} {'compile s':>9s} {'calls':>6s} {'QPs':>8s}")
     for name in names:
@@ -71,16 +83,17 @@ def main():
                                               "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
                                               "compile_time_s", "n_posture_calls", "n_qp_solves", "final_goal_error")}
                 rows.append(row)
+                if a.jsonl:
+                    with open(a.jsonl, "a") as f:
+                        f.write(json.dumps({"label": a.label, **row, "machine": machine, "versions": versions,
+                                            "dtype": "float64"}) + "\n")
                 print(f"{name:18s} {k:2d} {seed:4d} {m['status']:13s} {m['n_steps']:5d} {m['n_stance_changes']:7d} "
                       f"{m['planning_time_s'] - m['compile_time_s']:7.1f} {m['compile_time_s']:9.1f} "
                       f"{m['n_posture_calls']:6d} {m['n_qp_solves']:8d}", flush=True)
                 if a.plans_dir:
                     save_plan(p, Path(a.plans_dir) / f"{name}-h{k}-s{seed}")
-    d = jax.devices()[0]
     result = {
-        "machine": {"processor": platform.processor() or platform.machine(), "cpu_count": __import__("os").cpu_count(),
-                    "platform": platform.platform(), "device": f"{d.platform} {getattr(d, 'device_kind', '')}"},
-        "versions": {"vfi_jax": vfi_jax.__version__, "jax": jax.__version__, "numpy": np.__version__},
+        "machine": machine, "versions": versions,
         "dtype": "float64", "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "rows": rows, "summary": _summary(rows),
     }

@@ -173,3 +173,20 @@ def test_task_speed_cap_bounds_the_requested_point_velocity(rng):
             assert capped == e
         else:
             assert np.sign(capped) == np.sign(e) and np.isclose(np.linalg.norm(pdot), v)
+
+
+def test_constraint_margins_hold_along_a_trajectory_and_catch_a_sunk_torso(results):
+    """posture.constraint_margins (the notebook's view of the rows): every group ≤ 0 at
+    every accepted sample of the wall call; a torso pushed 12 cm down (trunk below the
+    floor, contact feet dragged) makes collision and no-sliding positive."""
+    i = 6  # (0, WALL): the call with the most constraint groups in play
+    r = _take(results, i)
+    T = int(r.length)
+    fn = jax.jit(jax.vmap(lambda q, s: pm.constraint_margins(PROBLEM, q, STANCE, 0, WALL, s)))
+    sunk = Q0.at[6].add(-0.12)
+    m = fn(jnp.concatenate([r.trajectory[:T], sunk[None]]), jnp.concatenate([r.trajectory_stage[:T], jnp.array([pm.LIFT])]))
+    assert set(m) == set(pm.ROW_GROUPS)
+    for name, g in m.items():
+        assert np.all(np.asarray(g)[:T] <= 1e-9), name
+    bad = {k: v[T:] for k, v in m.items()}
+    assert float(bad["collision"][0]) > 0 and float(bad["no_sliding"][0]) > 0

@@ -150,16 +150,35 @@ def _corrupted(p, **arrays):
     return type(p)(**d, meta=p.meta)
 
 
+@pytest.fixture(scope="module")
+def short(flat):
+    """The flat plan cut after its first two steps (a valid plan: the corruption tests
+    validate it in a few seconds instead of the whole plan's LPs)."""
+    sc, p = flat
+    rows = p.step < 2
+    per_step = {k: getattr(p, k)[:2] for k in ("witness_q", "foot_of_interest", "surface_of_interest", "move")}
+    stances = {k: getattr(p, k)[:3] for k in ("stance_points", "stance_in_contact", "stance_surface", "stance_normals")}
+    samples = {k: getattr(p, k)[rows] for k in ("q", "step", "stage", "foot_positions", "com")}
+    return sc, _corrupted(p, **samples, **per_step, **stances)
+
+
+def test_the_short_plan_is_valid(short, sim):
+    sc, p = short
+    assert validate_plan(p, sc, sim, physics=False)["verdict"] == "PASS"
+
+
 def _mid_contact_foot(p):
-    i = len(p.step) // 2
-    k = int(p.step[i])
+    """A sample in the middle of step 1, its step, holding stance and a holding foot."""
+    rows = np.flatnonzero(p.step == 1)
+    i = int(rows[len(rows) // 2])
+    k = 1
     before = k if p.move[k] != 2 else k + 1
     f = next(f for f in range(6) if f != p.foot_of_interest[k] and p.stance_in_contact[before, f])
     return i, k, before, f
 
 
-def test_a_contact_foot_moved_5_cm_fails_contact_drift(flat, sim):
-    sc, p = flat
+def test_a_contact_foot_moved_5_cm_fails_contact_drift(short, sim):
+    sc, p = short
     _, _, before, f = _mid_contact_foot(p)
     sp = p.stance_points.copy()
     sp[before, f] += [0.05, 0.0, 0.0]  # the stance says the foot is 5 cm ahead of where it is
@@ -169,10 +188,11 @@ def test_a_contact_foot_moved_5_cm_fails_contact_drift(flat, sim):
     assert _check(r, "contact_drift")["where"]["foot"] == sc.robot.leg_names[f]
 
 
-def test_a_com_outside_the_support_region_fails_balance(flat, sim):
-    sc, p = flat
-    # the same plan for a robot carrying its trunk mass 0.5 m ahead: only balance breaks
-    robot = dataclasses.replace(sc.robot, body_com=sc.robot.body_com.at[0].set(np.array([0.5, 0.0, 0.0])))
+def test_a_com_outside_the_support_region_fails_balance(short, sim):
+    sc, p = short
+    # the same plan for a robot carrying its trunk mass 1 m ahead (the whole-robot CoM
+    # moves 0.34 m forward, beyond the front feet): only balance breaks
+    robot = dataclasses.replace(sc.robot, body_com=sc.robot.body_com.at[0].set(np.array([1.0, 0.0, 0.0])))
     r = validate_plan(p, dataclasses.replace(sc, robot=robot), sim, physics=False)
     assert _failed(r) == {"balance"}
     assert _check(r, "balance")["worst"] < -0.05
@@ -198,8 +218,8 @@ def _move_foot(model, q, f, leg, delta, iters=20):
     return out
 
 
-def test_a_foot_pushed_2_cm_into_the_floor_fails_penetration(flat, sim):
-    sc, p = flat
+def test_a_foot_pushed_2_cm_into_the_floor_fails_penetration(short, sim):
+    sc, p = short
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
     i, _, _, f = _mid_contact_foot(p)
     q = p.q.copy()
@@ -211,8 +231,8 @@ def test_a_foot_pushed_2_cm_into_the_floor_fails_penetration(flat, sim):
     assert pen["where"]["depth"] == pytest.approx(0.02, abs=0.002)
 
 
-def test_a_joint_past_its_limit_fails_joint_limits(flat, sim):
-    sc, p = flat
+def test_a_joint_past_its_limit_fails_joint_limits(short, sim):
+    sc, p = short
     q = p.q.copy()
     i = len(q) // 3
     q[i, 7 + 4] = float(sc.robot.joint_upper[4]) + 0.05
@@ -222,8 +242,8 @@ def test_a_joint_past_its_limit_fails_joint_limits(flat, sim):
     assert jl["worst"] == pytest.approx(0.05, abs=1e-12)
 
 
-def test_physics_replay_fails_a_plan_for_a_robot_that_cannot_follow_it(flat, sim):
-    sc, p = flat
+def test_physics_replay_fails_a_plan_for_a_robot_that_cannot_follow_it(short, sim):
+    sc, p = short
     # the plan replayed on a robot carrying its trunk mass 0.5 m ahead: it tips over
     robot = dataclasses.replace(sc.robot, body_com=sc.robot.body_com.at[0].set(np.array([0.5, 0.0, 0.0])))
     r = validate_plan(p, dataclasses.replace(sc, robot=robot), sim, physics=True)

@@ -256,15 +256,17 @@ def _x_axis(r):
     return dq.rotate(r, jnp.array([1.0, 0.0, 0.0], r.dtype))
 
 
-def _rows(problem: Problem, call: _Call, q, kin, jac, stage, inside=None):
-    """All rows (8)–(17) at q for ``stage``: (rows, check mask, extra check value, whether
-    the FOI is inside Π_bound). ``inside`` overrides the latter (the validity check of a
-    step keeps the boundary rows of the configuration the step started from)."""
+ROW_GROUPS = ("collision", "self_collision", "balance", "no_sliding", "tilt", "boundary", "blocking_foot",
+              "placement")  # the blocks of _row_blocks, in order: eqs. (8), (9), (10), (11), (14), (15), (16), (17)
+
+
+def _row_blocks(problem: Problem, call: _Call, q, kin, jac, stage, inside=None):
+    """The row blocks (8)–(17) at q for ``stage``, in ``ROW_GROUPS`` order, and whether
+    the FOI is inside Π_bound (``inside`` overrides it)."""
     p, env, robot = problem.params, problem.env, problem.robot
     n_legs, nq = robot.n_legs, q.shape[0]
     foi = _feet_onehot(call.foot, n_legs)
     stage = jnp.asarray(stage)
-    lifting = stage == LIFT
     moving = stage >= TRANSITION
     eta, b = p.eta_d, p.b_d
 
@@ -306,13 +308,34 @@ def _rows(problem: Problem, call: _Call, q, kin, jac, stage, inside=None):
 
     place = C.placement_slab if p.contact_rows == "linear" else C.placement
     rows.append(place(p_F, J_F, call.contact_plane, p.contact_height, eta, b, stage == PLACE))
+    return rows, inside
 
+
+def _rows(problem: Problem, call: _Call, q, kin, jac, stage, inside=None):
+    """All rows (8)–(17) at q for ``stage``: (rows, check mask, extra check value, whether
+    the FOI is inside Π_bound). ``inside`` overrides the latter (the validity check of a
+    step keeps the boundary rows of the configuration the step started from)."""
+    p = problem.params
+    rows, inside = _row_blocks(problem, call, q, kin, jac, stage, inside)
+    lifting = jnp.asarray(stage) == LIFT
+    bal = rows[2]
     n_bal = bal.W.shape[0]
     check = jnp.ones(sum(r_.W.shape[0] for r_ in rows), bool)
     start = sum(r_.W.shape[0] for r_ in rows[:2])
     check = check.at[start:start + n_bal].set(jnp.broadcast_to(~lifting, (n_bal,)))
     extra = jnp.where(lifting, com_margin(call.with_foi, kin.com) + p.balance_margin, -jnp.inf)
     return C.stack(rows), check, extra, inside
+
+
+def constraint_margins(problem: Problem, q, stance: Stance, foot, surface, stage) -> dict:
+    """For inspection (notebooks/posture_call.ipynb): per group of ``ROW_GROUPS``, the
+    largest non-inflated violation g of its rows at q in ``stage`` (g ≤ 0 holds; the
+    closer to 0, the closer the group is to active; units of the group's distance: m,
+    m² or rad); -inf for a group with no real rows. Pure and jittable."""
+    call = _prepare(problem, stance, jnp.asarray(foot), jnp.asarray(surface))
+    kin, jac = kinematics_and_jacobians(problem.robot, q)
+    rows, _ = _row_blocks(problem, call, q, kin, jac, stage)
+    return {name: jnp.max(jnp.where(r.mask, r.violation, -jnp.inf)) for name, r in zip(ROW_GROUPS, rows)}
 
 
 def _shift_error(call: _Call, q):
