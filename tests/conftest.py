@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before any test module imports mujoco (rendering tests)
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    # a persistent compilation cache for this session only (before jax is imported): the
+    # notebook kernels inherit it and reuse the planner's compiled expand instead of
+    # compiling it again (≈ 30 s each; docs/installation.md on why it is not on for users)
+    _cache = tempfile.mkdtemp(prefix="vfi-jax-test-xla-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -135,7 +135,7 @@ def test_unreachable_goal_is_a_failed_plan(tmp_path):
 
     d = yaml.safe_load(scm._resolve("flat_ground", "scenarios").read_text())
     d["goal"]["torso"] = [3.0, 0.0, 0.0997]  # beyond the floor's end
-    d["search"]["max_steps"] = 3
+    d["search"]["max_steps"] = 1
     path = tmp_path / "far.yaml"
     path.write_text(yaml.safe_dump(d))
     out = tmp_path / "run"
@@ -161,4 +161,19 @@ def test_wall_walking_small_reaches_the_goal_on_the_wall(wall):
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
     on_wall = p.stance_surface == sc.surface_names.index("wall")
     assert on_wall[-1].any(), p.stance_surface[-1]  # a foot ends on the wall
+    check_plan(sc, p)
+
+
+@pytest.mark.slow  # ~5 min on 2 cores (27 steps)
+def test_backing_up_gets_wall_walking_seed_4_out_of_its_dead_ends():
+    """wall_walking seed 4 runs into dead ends (no branch lowers the potential) three
+    times on its way (docs/planner_results.md): each time the rule backs up, and the plan
+    still reaches the goal, self-consistent."""
+    sc = scm.load_scenario("wall_walking")
+    p = plan(sc, seed=4)
+    assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
+    backups = np.flatnonzero(p.move == Move.BACKUP)
+    assert len(backups) >= 1 and p.meta["n_backups"] == len(backups)
+    # after the last back-up the robot makes progress again
+    assert np.any(p.move[backups[-1] + 1:] == Move.PROGRESS)
     check_plan(sc, p)

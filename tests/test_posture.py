@@ -125,16 +125,17 @@ def test_unreachable_surface_fails_with_a_status(results):
     assert np.all(np.isfinite(np.asarray(res.trajectory)))
 
 
-def test_expand_equals_single_calls(results):
-    """A batch of one gives the same statuses, counters and (to round-off) the same
-    motion: XLA evaluates batched and unbatched kernels in a different order, and the
-    last bits are carried through a few hundred QPs (seen: 2e-12 m)."""
+def test_a_lane_does_not_depend_on_its_batch(results):
+    """Under vmap the while_loop runs until the slowest lane ends, finished lanes masked.
+    A call in the mixed batch must equal the same call in a batch of copies of itself
+    (where every lane ends together, as an unbatched call would): the same statuses,
+    counters and, to round-off, the same motion. Same shapes, so no second compile."""
     for i in (1, 7):
-        single = _take(pm.expand(PROBLEM, *_batch([CALLS[i]])), 0)
-        batch = _take(results, i)
+        alone = _take(pm.expand(PROBLEM, *_batch([CALLS[i]] * len(CALLS))), 0)
+        mixed = _take(results, i)
         for name in ("status", "length", "stage", "qp_solves", "backoffs", "stage_steps"):
-            np.testing.assert_array_equal(getattr(single, name), getattr(batch, name), err_msg=name)
-        for a, b in zip(jax.tree.leaves(single), jax.tree.leaves(batch)):
+            np.testing.assert_array_equal(getattr(alone, name), getattr(mixed, name), err_msg=name)
+        for a, b in zip(jax.tree.leaves(alone), jax.tree.leaves(mixed)):
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
 
 

@@ -11,6 +11,11 @@ quasi-static execution, which is what the planner's static balance assumes. The 
 targets are the planned angles interpolated linearly in time. The robot first holds the
 start posture for ``settle_s`` and at the end the final one for ``hold_s``.
 
+Two additions make it a test of the plan rather than of a naive controller (each measured,
+docs/validation.md): joint torque feedforward from a least-friction static force
+distribution of each sample (``feedforward``), and a 100 Hz loop that keeps feet on steep
+surfaces pressed ``preload`` into them (``keep_contacts`` in ``replay_checks``).
+
 Checks (each with its worst value and where):
 
 - ``torso_position`` / ``torso_orientation``: the simulated torso pose against the plan at
@@ -28,7 +33,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import linprog
 
-from vfi_jax.sim.validate import PYRAMID_EDGES, Check, _wrench_columns, qpos_of, support_steps
+from vfi_jax.sim.validate import PYRAMID_EDGES, Check, pyramid_wrenches, qpos_of, support_steps
 
 
 def sample_times(plan, sim) -> np.ndarray:
@@ -46,7 +51,7 @@ def contact_forces(points, normals, mu, com_xy, weight, cap=np.inf):
     contact normal and the 16 edges of its inscribed friction pyramid (the validator's
     cone), each normal force ≤ ``cap`` · weight, the edge weights (the friction used)
     as small as possible in sum. An LP (SciPy HiGHS)."""
-    W = _wrench_columns(points, normals, mu)  # (6, N·E) edges
+    W = pyramid_wrenches(points, normals, mu)  # (6, N·E) edges
     E = PYRAMID_EDGES
     N = len(points)
     normal_cols = np.array([np.r_[n, np.cross(p, n)] for p, n in zip(points, normals)]).T
@@ -190,7 +195,8 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
 
     checks = [Check("simulation", bool(held), float(data.time), 0.0, "s",
                     {"warnings": {mujoco.mjtWarning(i).name: int(w.number)
-                                  for i, w in enumerate(data.warning) if w.number}},
+                                  for i, w in enumerate(data.warning) if w.number},
+                     "samples_without_static_forces": int(missing)},
                     "the replay ran to the end with a finite state (worst: simulated time)")]
     if not held:
         return checks, {"time": times, "torso": torso, "feet": feet}

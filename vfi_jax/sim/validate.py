@@ -78,7 +78,7 @@ def support_steps(plan):
 # ---------------------------------------------------------------------------------
 
 
-def _wrench_columns(points, normals, mu, edges=PYRAMID_EDGES):
+def pyramid_wrenches(points, normals, mu, edges=PYRAMID_EDGES):
     """(6, N·edges): [g; p × g] of each edge g = n + μ (cos θ t1 + sin θ t2) of each
     contact's inscribed friction pyramid (unit weight: m g = 1)."""
     cols = []
@@ -102,7 +102,7 @@ def balance_margin(com_xy, points, normals, mu, cap=np.inf):
     smallest |δx| + |δy| that moves the CoM into equilibrium. Gravity is −ẑ, the forces
     lie in the pyramids, each foot's normal force (summed edge weights) ≤ ``cap`` m g.
     """
-    W = _wrench_columns(points, normals, mu)
+    W = pyramid_wrenches(points, normals, mu)
     N, n = len(points), W.shape[1]
     b = np.array([0.0, 0.0, 1.0, com_xy[1], -com_xy[0], 0.0])  # Σf = ẑ, Σ p×f = (c_y, −c_x, 0)
     B = np.zeros((6, 2))
@@ -132,7 +132,7 @@ def support_region(points, normals, mu, cap=np.inf, n_directions=32):
     ``n_directions`` horizontal directions d, the CoM position furthest along d that is
     still in equilibrium (one LP each, the pyramid of ``balance_margin``). Empty (0, 2)
     if no CoM position balances."""
-    W = _wrench_columns(points, normals, mu)
+    W = pyramid_wrenches(points, normals, mu)
     N, n = len(points), W.shape[1]
     B = np.zeros((6, 2))
     B[3, 1], B[4, 0] = 1.0, -1.0
