@@ -75,3 +75,10 @@ def contact_wrench_matrix(points, normals, friction, K=8):
             g = n + mu * (np.cos(th) * t1 + np.sin(th) * t2)
             cols.append(np.r_[g, np.cross(p, g)])
     return np.array(cols).T
+
+
+def pytest_collection_modifyitems(config, items):
+    """Run the notebooks last: their kernels then find the planner's compiled expand in
+    the session's compilation cache (written by test_planner's flat fixture) instead of
+    compiling it again (measured: the planning notebook 146 s first, 87 s after)."""
+    items.sort(key=lambda item: "test_notebooks.py" in item.nodeid)

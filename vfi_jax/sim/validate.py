@@ -263,7 +263,7 @@ def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
                         {"sample": int(np.argmax(qerr))}, "| ‖r‖ − 1 |"))
 
     # balance at every sample
-    mu_of = {name: float(scenario.surfaces[i].friction) for i, name in enumerate(scenario.surface_names)}
+    mu_of = {name: float(model.geom(f"surface_{scene_name(name)}").friction[0]) for name in surfaces}  # the scene's μ
     cap = float(scenario.params.support.max_normal_force)
     worst, where = np.inf, {}
     for k, (rows, before) in enumerate(steps):
