@@ -256,10 +256,14 @@ def test_physics_replay_fails_a_plan_for_a_robot_that_cannot_follow_it(short, si
 
 def test_validate_and_render_commands(flat, tmp_path, capsys):
     _, p = flat
+    assert cli.main(["export-scene", "wall_walking", "-o", str(tmp_path / "ww.xml")]) == 0
+    assert mujoco.MjModel.from_xml_path(str(tmp_path / "ww.xml")).nu == 18
+    assert cli.main(["export-scene", "no_such_scenario", "-o", str(tmp_path / "x.xml")]) == 2
+    assert not (tmp_path / "x.xml").exists()
     pio.save_plan(p, tmp_path / "plan")
     assert cli.main(["validate", str(tmp_path / "plan"), "--no-physics", "-q"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("PASS ") and (tmp_path / "plan" / "validation.json").is_file()
+    assert f"PASS {tmp_path / 'plan'}" in out and (tmp_path / "plan" / "validation.json").is_file()
     assert cli.main(["validate", str(tmp_path / "missing")]) == 2
     assert cli.main(["render", str(tmp_path / "plan"), "--width", "161"]) == 2
     rc = cli.main(["render", str(tmp_path / "plan"), "--out", str(tmp_path / "r"), "--width", "160",

@@ -22,11 +22,8 @@ def _cmd_export_mjcf(args: argparse.Namespace) -> int:
     from vfi_jax.sim.mjcf import robot_to_mjcf
 
     robot = load_robot(args.robot or DEFAULT_ROBOT)
-    xml = robot_to_mjcf(robot)
     out = Path(args.output)
-    tmp = out.with_name(out.name + ".partial")
-    tmp.write_text(xml)
-    tmp.replace(out)  # atomic: no half-written model on failure
+    _write_atomic(out, robot_to_mjcf(robot))
     print(f"wrote {out} ({robot.name}: {robot.n_joints} hinge joints, {len(robot.leg_names)} feet)")
     return 0
 
@@ -36,13 +33,22 @@ def _cmd_export_scene(args: argparse.Namespace) -> int:
     from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 
     sc = load_scenario(args.scenario)
-    xml = scene_to_mjcf(sc, load_sim_config(args.config))
     out = Path(args.output or f"{sc.name}.xml")
-    tmp = out.with_name(out.name + ".partial")
-    tmp.write_text(xml)
-    tmp.replace(out)
+    _write_atomic(out, scene_to_mjcf(sc, load_sim_config(args.config)))
     print(f"wrote {out} ({sc.name}: {len(sc.surfaces)} contact patches, the robot with 18 position servos)")
     return 0
+
+
+def _plan_dir(path) -> Path:
+    """The directory of a plan given as its directory or one of its files."""
+    return Path(path) if Path(path).is_dir() else Path(path).parent
+
+
+def _write_atomic(out: Path, text: str):
+    """Write ``text`` to ``out`` through a temporary file: no half-written file on failure."""
+    tmp = out.with_name(out.name + ".partial")
+    tmp.write_text(text)
+    tmp.replace(out)
 
 
 def _load_plan_arg(path):
@@ -65,11 +71,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     plan = _load_plan_arg(args.plan)
     sc = load_scenario(args.scenario) if args.scenario else None
-    report = validate_plan(plan, sc, load_sim_config(args.config), physics=not args.no_physics)
-    report["plan"] = str(args.plan)
-    report["summary"] = report["summary"].replace(f"{plan.meta['scenario']} seed {plan.meta['seed']}", str(args.plan), 1)
-    plan_dir = Path(args.plan) if Path(args.plan).is_dir() else Path(args.plan).parent
-    out = write_report(report, args.report or plan_dir / "validation.json")
+    report = validate_plan(plan, sc, load_sim_config(args.config), physics=not args.no_physics, name=str(args.plan))
+    out = write_report(report, args.report or _plan_dir(args.plan) / "validation.json")
     if not args.quiet:
         for c in report["checks"]:
             print(f"  {'ok  ' if c['passed'] else 'FAIL'} {c['name']:20s} worst {c['worst']:.4g} {c['unit']} "
@@ -96,8 +99,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario) if args.scenario else plan_scenario(plan)
     sim = load_sim_config(args.config)
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
-    plan_dir = Path(args.plan) if Path(args.plan).is_dir() else Path(args.plan).parent
-    out = Path(args.out) if args.out else plan_dir / "render"
+    out = Path(args.out) if args.out else _plan_dir(args.plan) / "render"
     files = render_plan(plan, model, sc, sim, out, width=args.width, height=args.height, fps=args.fps,
                         speed=args.speed, overlay=args.overlay, video=not args.no_video)
     print(f"wrote {len(files)} files to {out} ({sum(f.suffix == '.png' for f in files)} keyframes"

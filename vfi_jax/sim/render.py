@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from vfi_jax.sim.replay import sample_times
-from vfi_jax.sim.validate import qpos_of, support_region
+from vfi_jax.sim.validate import qpos_of, support_region, support_steps
 
 
 def _camera(lookat, distance, azimuth, elevation):
@@ -65,7 +65,7 @@ def render_plan(plan, model, scenario, sim, out_dir, width=640, height=480, fps=
     renderer = mujoco.Renderer(model, height=height, width=width)
     cap = float(scenario.params.support.max_normal_force)
     mu = np.asarray(plan.meta["friction"], float)
-    stance_of_step = [k if m != 2 else k + 1 for k, m in enumerate(plan.move)]  # the stance each step holds
+    stance_of_step = [before for _, before in support_steps(plan)]  # the stance each step holds
     overlays = {}
 
     def overlay_of(stance):

@@ -33,7 +33,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import linprog
 
-from vfi_jax.sim.validate import PYRAMID_EDGES, Check, pyramid_wrenches, qpos_of, support_steps
+from vfi_jax.sim.validate import PYRAMID_EDGES, Check, holding_contacts, pyramid_wrenches, qpos_of, support_steps
 
 
 def sample_times(plan, sim) -> np.ndarray:
@@ -68,20 +68,6 @@ def contact_forces(points, normals, mu, com_xy, weight, cap=np.inf):
     lam = r.x[N:].reshape(N, E)
     g = A_eq[:3, N:].T.reshape(N, E, 3)
     return r.x[:N, None] * np.asarray(normals) + np.einsum("ie,iej->ij", lam, g)
-
-
-def holding_contacts(plan):
-    """Per plan sample: the feet that hold the robot there (vfi_jax.sim.validate's rule:
-    all contacts while lifting, all but the foot of interest after) and the index of their
-    stance. The start sample belongs to step 0."""
-    legs = len(plan.meta["leg_names"])
-    out = [None] * len(plan.q)
-    for k, (rows, before) in enumerate(support_steps(plan)):
-        moving = plan.foot_of_interest[k]
-        for i in (np.r_[0, rows] if k == 0 else rows):
-            out[i] = ([f for f in range(legs) if plan.stance_in_contact[before, f]
-                       and (plan.stage[i] == 0 or f != moving)], before, moving)
-    return out
 
 
 def feedforward(plan, model, sim, cap=np.inf) -> tuple[np.ndarray, int]:

@@ -26,11 +26,12 @@ def plan_scenario(plan):
     return scm.load_scenario(src if src and Path(src).is_file() else plan.meta["scenario"])
 
 
-def validate_plan(plan, scenario=None, sim=None, physics=True) -> dict:
+def validate_plan(plan, scenario=None, sim=None, physics=True, name=None) -> dict:
     """Check ``plan`` (a Plan or a path); returns the report dict: ``verdict``
     ("PASS"/"FAIL"), ``checks`` (each check's name, passed, worst, tolerance, unit,
     where, detail; kinematic first, then the replay's), ``summary`` (the one-line
-    verdict), the scenario, settings and MuJoCo version."""
+    verdict, naming the plan as ``name``, its path, or its scenario and seed), the
+    scenario, settings and MuJoCo version."""
     source = None
     if not hasattr(plan, "meta"):
         source = str(plan)
@@ -46,14 +47,14 @@ def validate_plan(plan, scenario=None, sim=None, physics=True) -> dict:
     t2 = time.perf_counter()
     failed = [c for c in checks if not c.passed]
     where = lambda c: ", ".join(f"{k} {v}" for k, v in c.where.items() if k in ("sample", "step", "stance", "foot", "geom", "joint"))  # noqa: E731
-    name = source or f"{plan.meta['scenario']} seed {plan.meta['seed']}"
+    name = name or source or f"{plan.meta['scenario']} seed {plan.meta['seed']}"
     if failed:
         summary = f"FAIL {name}: " + "; ".join(
             f"{c.name} {c.worst:.4g} {c.unit} > {c.tolerance:.4g} ({where(c)})" for c in failed)
     else:
         summary = f"PASS {name}: {len(checks)} checks" + ("" if physics else " (kinematic only)")
     return {
-        "verdict": "FAIL" if failed else "PASS", "summary": summary, "plan": source,
+        "verdict": "FAIL" if failed else "PASS", "summary": summary, "plan": name if source is None else source,
         "scenario": plan.meta["scenario"], "seed": plan.meta.get("seed"), "physics": physics,
         "checks": [c.as_dict() for c in checks], "settings": sim.__dict__,
         "time_s": {"kinematic": t1 - t0, "replay": t2 - t1}, "mujoco": mujoco.__version__,

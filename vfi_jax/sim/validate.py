@@ -73,6 +73,21 @@ def support_steps(plan):
     return out
 
 
+def holding_contacts(plan):
+    """Per plan sample: (the feet that hold the robot there, the index of their stance,
+    the step's foot of interest or -1) — all contacts while lifting (stage 0), all but
+    the foot of interest after. The start sample belongs to step 0 (or, in a plan of no
+    steps, to the start stance)."""
+    legs = len(plan.meta["leg_names"])
+    out = [([f for f in range(legs) if plan.stance_in_contact[0, f]], 0, -1)] * len(plan.q)
+    for k, (rows, before) in enumerate(support_steps(plan)):
+        moving = plan.foot_of_interest[k]
+        for i in (np.r_[0, rows] if k == 0 else rows):
+            out[i] = ([f for f in range(legs) if plan.stance_in_contact[before, f]
+                       and (plan.stage[i] == 0 or f != moving)], before, moving)
+    return out
+
+
 # ---------------------------------------------------------------------------------
 # Balance: an equilibrium LP independent of vfi_jax.support
 # ---------------------------------------------------------------------------------
@@ -266,15 +281,11 @@ def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
     mu_of = {name: float(model.geom(f"surface_{scene_name(name)}").friction[0]) for name in surfaces}  # the scene's μ
     cap = float(scenario.params.support.max_normal_force)
     worst, where = np.inf, {}
-    for k, (rows, before) in enumerate(steps):
-        moving = plan.foot_of_interest[k]
-        for i in rows:
-            use = [f for f in range(len(legs)) if plan.stance_in_contact[before, f]
-                   and (plan.stage[i] == 0 or f != moving)]
-            mu = [mu_of[surfaces[plan.stance_surface[before, f]]] for f in use]
-            m = balance_margin(com[i, :2], plan.stance_points[before, use], plan.stance_normals[before, use], mu, cap)
-            if m < worst:
-                worst, where = m, {"sample": int(i), "step": k, "stage": int(plan.stage[i])}
+    for i, (use, before, _) in enumerate(holding_contacts(plan)):
+        mu = [mu_of[surfaces[plan.stance_surface[before, f]]] for f in use]
+        m = balance_margin(com[i, :2], plan.stance_points[before, use], plan.stance_normals[before, use], mu, cap)
+        if m < worst:
+            worst, where = m, {"sample": i, "step": int(plan.step[i]), "stage": int(plan.stage[i])}
     checks.append(Check("balance", worst >= -tol["balance_tol"], float(worst), tol["balance_tol"], "m", where,
                         "signed L1 distance of MuJoCo's CoM to the support region's boundary (positive inside)"))
     return checks
