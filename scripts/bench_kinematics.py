@@ -22,7 +22,6 @@ table and written as JSON with the machine, CPU, versions, dtype and load averag
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
 import json
 import os
 import platform
@@ -34,10 +33,9 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 from mujoco import mjx
 
-import vfi_jax
+from vfi_jax import machine as vm
 from vfi_jax.robot import (
     forward_kinematics,
     kinematics_and_jacobians,
@@ -47,16 +45,6 @@ from vfi_jax.robot import (
 from vfi_jax.sim.mjcf import qpos_from_q, robot_to_mjcf
 
 DENSE_MAX_BATCH = 1024
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def _time(fn, arg, repeats: int) -> dict:
@@ -151,19 +139,9 @@ def main(argv=None) -> int:
 
     meta = {
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "machine": platform.node(),
-        "platform": platform.platform(),
-        "cpu": _cpu_model(),
-        "cpu_count": os.cpu_count(),
-        "python": platform.python_version(),
-        "versions": {
-            "vfi_jax": vfi_jax.__version__,
-            "jax": jax.__version__,
-            "jaxlib": _version("jaxlib"),
-            "mujoco": mujoco.__version__,
-            "mujoco_mjx": _version("mujoco-mjx"),
-            "numpy": np.__version__,
-        },
+        **vm.device(),
+        "os": platform.platform(),
+        "versions": vm.versions(("vfi_jax", "jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")),
         "device": str(jax.devices()[0]),
         "repeats": args.repeats,
         "timing": "compile = lower + XLA compile; call = median wall time after a warm-up",
@@ -174,13 +152,6 @@ def main(argv=None) -> int:
     print(_table(rows))
     print(f"wrote {out}")
     return 0
-
-
-def _version(package: str) -> str | None:
-    try:
-        return importlib.metadata.version(package)
-    except importlib.metadata.PackageNotFoundError:
-        return None
 
 
 def _table(rows) -> str:

@@ -14,36 +14,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-import vfi_jax
+from vfi_jax import machine as vm
 from vfi_jax import posture as pm
 from vfi_jax import scenes
 
 PAIRS = [(f, scenes.FLOOR) for f in range(6)] + [(0, scenes.WALL), (3, scenes.FAR)]
-
-
-def machine():
-    cpu = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next(line.split(":", 1)[1].strip() for line in fh if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    dev = jax.devices()[0]
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "vfi_jax": vfi_jax.__version__,
-    }
 
 
 def batch(q0, stance, B):
@@ -94,7 +75,7 @@ def main():
     ap.add_argument("--dtype", choices=["float64", "float32"], nargs="+", default=["float64"])
     ap.add_argument("--out", default="benchmarks/posture_cpu.json")
     args = ap.parse_args()
-    info = machine()
+    info = vm.machine()
     print(json.dumps(info))
     print(f"{'B':>6} {'dtype':>8} {'compile s':>9} {'call ms':>10} {'calls/s':>9} {'QP/call':>8} {'QP/s':>10} {'succ':>6}")
     rows = []

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 
 import numpy as np
@@ -32,7 +31,7 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
-import vfi_jax  # noqa: F401  (float64 on)
+from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
 from vfi_jax import qp
 from vfi_jax.qp_problems import (
     posture_cost,
@@ -46,30 +45,6 @@ from vfi_jax.qp_problems import (
 SEED = 20261214
 DRAW = 65536  # problems are the first B of one draw of this many (the draw depends on its size)
 BASELINES = ("ours", "boxosqp", "qpax", "daqp", "quadprog", "osqp")
-
-
-def cpu_model():
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
-
-
-def versions():
-    from importlib import metadata
-
-    out = {"python": platform.python_version()}
-    for dist in ("jax", "jaxlib", "numpy", "jaxopt", "qpax", "qpsolvers", "daqp", "quadprog",
-                 "osqp", "clarabel"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = None
-    return out
 
 
 def timed(fn, reps):
@@ -265,9 +240,8 @@ def main():
             print(fmt(rows[-1]), flush=True)
 
     dev = jax.devices()[0]
-    meta = dict(machine=platform.node(), cpu=cpu_model(), cores=jax.local_device_count() if
-                dev.platform != "cpu" else __import__("os").cpu_count(), device=str(dev),
-                device_kind=dev.device_kind, platform=dev.platform, versions=versions(),
+    meta = dict(**vm.device(), device=str(dev), versions=vm.versions(
+                    ("vfi_jax", "jax", "jaxlib", "numpy", "jaxopt", "qpax", "qpsolvers", "daqp", "quadprog", "osqp", "clarabel")),
                 seed=SEED, n_ref=len(f_ref), problem="n=25+48 slacks, 64 rows (48 soft), 1 eq",
                 date=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
     print()

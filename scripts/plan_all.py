@@ -18,14 +18,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
-import jax
 import numpy as np
 
-import vfi_jax
+from vfi_jax import machine as vm
 from vfi_jax import planner
 from vfi_jax.io import save_plan
 from vfi_jax.scenario import builtin_scenarios, load_scenario
@@ -62,10 +60,7 @@ def main():
     a = ap.parse_args()
     names = a.scenarios or builtin_scenarios()
     rows = []
-    d = jax.devices()[0]
-    machine = {"processor": platform.processor() or platform.machine(), "cpu_count": __import__("os").cpu_count(),
-               "platform": platform.platform(), "device": f"{d.platform} {getattr(d, 'device_kind', '')}"}
-    versions = {"vfi_jax": vfi_jax.__version__, "jax": jax.__version__, "numpy": np.__version__}
+    machine, versions = vm.device(), vm.versions()
     if a.jsonl:
         Path(a.jsonl).parent.mkdir(parents=True, exist_ok=True)
     print(f"{'scenario':18s} {'k':>2s} {'seed':>4s} {'status':13s} {'steps':>5s} {'changes':>7s} "

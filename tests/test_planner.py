@@ -7,6 +7,7 @@ equilibrium LP (scipy HiGHS). All plans of one scenario share one compiled ``exp
 from __future__ import annotations
 
 
+import jax
 import numpy as np
 import pytest
 from scipy.optimize import linprog
@@ -117,6 +118,8 @@ def test_saved_plan_round_trips(flat, tmp_path):
     for key in ("scenario", "seed", "horizon", "status", "reached_goal", "n_stance_changes", "planning_time_s",
                 "n_posture_calls", "n_qp_solves", "friction", "sliding_radius", "mass", "versions", "device"):
         assert key in back.meta, key
+    assert back.meta["versions"]["jax"] == jax.__version__
+    assert back.meta["device"]["platform"] == jax.devices()[0].platform
 
 
 def test_cli_plan_writes_all_files(tmp_path, capsys):

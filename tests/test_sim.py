@@ -141,7 +141,7 @@ def test_the_flat_ground_plan_passes_validation_and_the_physics_replay(flat_repo
     assert names == ["contact_drift", "contact_on_surface", "penetration", "joint_limits", "unit_quaternion",
                      "balance", "simulation", "torso_position", "torso_orientation", "contact_slip"]
     assert _check(flat_report, "balance")["worst"] > 0.0  # strictly inside
-    assert _check(flat_report, "simulation")["worst"] > 1.0  # simulated seconds
+    assert 0.0 < _check(flat_report, "simulation")["worst"] < 0.2  # the torso's top speed (m/s)
 
 
 def _corrupted(p, **arrays):
@@ -249,6 +249,20 @@ def test_physics_replay_fails_a_plan_for_a_robot_that_cannot_follow_it(short, si
     r = validate_plan(p, dataclasses.replace(sc, robot=robot), sim, physics=True)
     assert {"torso_position", "torso_orientation"} <= _failed(r)
     assert _check(r, "torso_orientation")["worst"] > 0.3
+    assert "simulation" not in _failed(r)  # a fall, not a diverging simulation
+
+
+def test_a_diverging_simulation_fails_the_simulation_check(short, sim):
+    sc, p = short
+    # servos 100× stiffer than MX-64s at a 10 ms step: the integrator is unstable and the
+    # torso runs away (gap_crossing seed 1 diverges so at default settings, finite and
+    # without a MuJoCo warning: the speed bound is what sees it)
+    stiff = dataclasses.replace(sim, scene={**sim.scene, "timestep": 0.01},
+                                actuator={**sim.actuator, "kp": 3000.0, "force_limit": 1e4})
+    r = validate_plan(p, sc, stiff, physics=True)
+    s = _check(r, "simulation")
+    assert not s["passed"] and s["worst"] > sim.replay["max_speed"]
+    assert s["where"]["stopped_at"] < sim.replay["settle_s"]  # stopped at once, not run to the end
 
 
 # --- the commands -------------------------------------------------------------------

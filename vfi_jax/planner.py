@@ -43,6 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vfi_jax import machine
 from vfi_jax import posture as pm
 from vfi_jax import scenario as scm
 
@@ -395,26 +396,6 @@ class Plan:
         return bool(self.meta["reached_goal"])
 
 
-def _versions():
-    import importlib.metadata as md
-
-    out = {}
-    for name in ("vfi_jax", "jax", "jaxlib", "numpy"):
-        try:
-            out[name] = md.version(name)
-        except md.PackageNotFoundError:
-            out[name] = None
-    return out
-
-
-def _device():
-    import platform
-
-    d = jax.devices()[0]
-    return {"platform": d.platform, "kind": getattr(d, "device_kind", ""), "processor": platform.processor() or platform.machine(),
-            "cpu_count": __import__("os").cpu_count()}
-
-
 def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, progress=None, **overrides) -> Plan:
     """Plan a scenario (a :class:`Scenario`, a built-in name or a YAML path) from the start
     drawn with ``seed``. ``horizon`` and other ``SearchSettings`` fields given as keywords override the scenario's.
@@ -488,7 +469,7 @@ def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
         "goal_height_tolerance": sc.goal_height_tolerance,
         "final_goal_error": goal_error(sc, final.data.q)[0], "final_height_error": goal_error(sc, final.data.q)[1],
         "start_potential": root.potential, "final_potential": final.potential,
-        "search": dict(sc.search.__dict__), "versions": _versions(), "device": _device(), "dtype": str(q.dtype),
+        "search": dict(sc.search.__dict__), "versions": machine.versions(), "device": machine.device(), "dtype": str(q.dtype),
     }
     return Plan(
         q=q, step=np.concatenate(steps), stage=np.concatenate(stages), foot_positions=np.asarray(kin.feet),

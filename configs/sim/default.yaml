@@ -28,3 +28,4 @@ replay:
   keep_period: 0.01        # s, period of the contact-keeping loop
   keep_gain: 0.5           # fraction of a holding foot's gap closed per period
   keep_max_nz: 0.7         # contacts with a steeper normal (n_z ≤ this, e.g. walls) are kept pressed
+  max_speed: 5.0           # m/s, a faster torso means the simulation diverged (a fall from 1 m reaches 4.4)

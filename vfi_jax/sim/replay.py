@@ -24,7 +24,11 @@ Checks (each with its worst value and where):
 - ``contact_slip``: a foot that the plan keeps in contact moves at most ``slip_tol`` (m)
   more than the plan moves it (the plan lets it roll within R_sphere), measured from
   when that contact began (the start, or the end of the step that placed it).
-- ``simulation``: the state stays finite (MuJoCo warnings are reported).
+- ``simulation``: the replay ran to its end without diverging: the state stays finite,
+  MuJoCo raised no instability warning (bad qpos / qvel / qacc, on which it resets the
+  state and goes on), and the torso never moved faster than ``max_speed`` (m/s; a
+  quasi-static replay moves it at ``torso_speed``, a fall from the scene's height at a few
+  m/s). Worst value: the torso's highest speed.
 """
 
 from __future__ import annotations
@@ -152,7 +156,11 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
         w = (s - times[i - 1]) / (times[i] - times[i - 1])
         return i, (1 - w) * theta[i - 1] + w * theta[i], (1 - w) * tau[i - 1] + w * tau[i]
 
+    unstable = [mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC]
+    top_speed = [0.0, 0.0]  # the torso's highest speed (m/s) and when (s)
+
     def run_until(t_end, s_of_t):
+        """Step to time t_end; False as soon as the simulation diverges."""
         n = 0
         while data.time < t_end - 0.5 * dt:
             i, th, tq = command(s_of_t(data.time))
@@ -161,7 +169,11 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
             data.ctrl[:], data.qfrc_applied[6:] = th + offset, tq
             mujoco.mj_step(model, data)
             n += 1
-            if not np.all(np.isfinite(data.qpos)):
+            speed = float(np.linalg.norm(data.qvel[:3]))
+            if not speed <= top_speed[0]:  # also true for NaN
+                top_speed[:] = speed, data.time
+            if (not np.all(np.isfinite(data.qpos)) or speed > rp["max_speed"]
+                    or any(data.warning[w].number for w in unstable)):
                 return False
         return True
 
@@ -179,11 +191,13 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
     held = ok and run_until(data.time + rp["hold_s"], lambda _t: times[-1])
     end_torso = data.qpos[:7].copy() if held else np.full(7, np.nan)
 
-    checks = [Check("simulation", bool(held), float(data.time), 0.0, "s",
-                    {"warnings": {mujoco.mjtWarning(i).name: int(w.number)
+    checks = [Check("simulation", bool(held), top_speed[0], rp["max_speed"], "m/s",
+                    {"time": round(top_speed[1], 3), "stopped_at": round(float(data.time), 3),
+                     "warnings": {mujoco.mjtWarning(i).name: int(w.number)
                                   for i, w in enumerate(data.warning) if w.number},
                      "samples_without_static_forces": int(missing)},
-                    "the replay ran to the end with a finite state (worst: simulated time)")]
+                    "the replay ran to its end without diverging (finite state, no MuJoCo "
+                    "instability warning); worst: the torso's highest speed")]
     if not held:
         return checks, {"time": times, "torso": torso, "feet": feet}
 

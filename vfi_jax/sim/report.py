@@ -46,7 +46,7 @@ def validate_plan(plan, scenario=None, sim=None, physics=True, name=None) -> dic
         checks += replay_checks(plan, model, scenario, sim)[0]
     t2 = time.perf_counter()
     failed = [c for c in checks if not c.passed]
-    where = lambda c: ", ".join(f"{k} {v}" for k, v in c.where.items() if k in ("sample", "step", "stance", "foot", "geom", "joint"))  # noqa: E731
+    where = lambda c: ", ".join(f"{k} {v}" for k, v in c.where.items() if k in ("sample", "step", "stance", "foot", "geom", "joint", "time"))  # noqa: E731
     name = name or source or f"{plan.meta['scenario']} seed {plan.meta['seed']}"
     if failed:
         summary = f"FAIL {name}: " + "; ".join(

@@ -49,7 +49,7 @@ SIM_SCHEMA = cfg.Record({
         "foot_penetration", "link_penetration", "surface_tol", "joint_tol", "drift_tol", "balance_tol")}),
     "replay": cfg.Record({k: _P for k in (
         "joint_speed", "torso_speed", "settle_s", "hold_s", "torso_position_tol", "torso_angle_tol",
-        "slip_tol", "preload", "keep_period", "keep_gain", "keep_max_nz")}),
+        "slip_tol", "preload", "keep_period", "keep_gain", "keep_max_nz", "max_speed")}),
 })
 
 

@@ -1,0 +1,50 @@
+"""What a result was measured on: CPU, JAX device and package versions.
+
+Every benchmark JSON, ``plan.json`` and validation report records these, so a number can
+be traced to its machine (the standards: machine, versions and dtype with every result).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import platform
+
+PACKAGES = ("vfi_jax", "jax", "jaxlib", "numpy")
+
+
+def cpu_model() -> str:
+    """The CPU's model name (from /proc/cpuinfo where there is one)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def versions(packages=PACKAGES) -> dict:
+    """{package: installed version or None} plus the Python version."""
+    out = {"python": platform.python_version()}
+    for name in packages:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def device() -> dict:
+    """JAX's default device (platform and kind, e.g. gpu / NVIDIA H100 80GB HBM3) and the CPU."""
+    import jax
+
+    d = jax.devices()[0]
+    return {"platform": d.platform, "kind": getattr(d, "device_kind", ""), "processor": cpu_model(),
+            "cpu_count": os.cpu_count(), "host": platform.node()}
+
+
+def machine(packages=PACKAGES) -> dict:
+    """``device()`` and ``versions(packages)`` together, with the load average."""
+    return {**device(), "load_average": os.getloadavg()[0], "versions": versions(packages)}
