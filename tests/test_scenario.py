@@ -68,6 +68,21 @@ def test_wall_walking_guides_left_feet_onto_the_wall():
     assert abs((end - s.vertices[0]) @ s.normal - float(sc.robot.foot_radius[0])) < 1e-9
 
 
+def test_generated_foot_guides_climb_with_the_torso():
+    # chimney_climbing's torso guide rises 0.3 m: every foot's last waypoint is on a wall,
+    # at the goal torso height plus the foot's home height below the torso (not on the floor)
+    sc = scm.load_scenario("chimney_climbing")
+    torso_end = np.asarray(sc.guide.torso)[int(sc.guide.n_torso_waypoints) - 1]
+    home_dz = float(scm._home_feet(sc.robot)[0, 2])
+    walls = [sc.surface_names.index(n) for n in ("wall_left", "wall_right")]
+    for f in range(6):
+        end = np.asarray(sc.guide.feet[f])[int(sc.guide.n_feet_waypoints[f]) - 1]
+        gaps = [abs((end - sc.surfaces[w].vertices[0]) @ sc.surfaces[w].normal - float(sc.robot.foot_radius[f]))
+                for w in walls]
+        assert min(gaps) < 1e-9, (f, end)
+        assert end[2] == pytest.approx(torso_end[2] + home_dz, abs=1e-9)
+
+
 def _write(tmp_path, data, name="s.yaml"):
     p = tmp_path / name
     p.write_text(yaml.safe_dump(data))

@@ -242,7 +242,7 @@ def _guide(d, robot, surfaces, leg_names, source):
         pts = []
         for t, y in zip(torso, yaw):
             c, s_ = np.cos(y), np.sin(y)  # the home offset turned by the waypoint's yaw
-            p = np.array([c * home[i, 0] - s_ * home[i, 1] + t[0], s_ * home[i, 0] + c * home[i, 1] + t[1], home[i, 2]])
+            p = t + np.array([c * home[i, 0] - s_ * home[i, 1], s_ * home[i, 0] + c * home[i, 1], home[i, 2]])
             pts.append(foot_on_nearest_surface(p, surfaces, radius[i])[0])
         feet.append(np.stack(pts))
     return gm.make_guide(feet, torso, rot)
