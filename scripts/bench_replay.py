@@ -82,6 +82,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     sim = load_sim_config()
     rows = []
+    out = {"machine": vm.machine(("vfi_jax", "jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")),
+           "dtype": str(jnp.zeros(()).dtype), "steps": args.steps, "timestep_s": sim.scene["timestep"],
+           "timing": "best of --repeats calls after a warm-up; C engine: one Python loop", "rows": rows}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+
+    def save():  # after every row, so an interrupted run keeps what it measured
+        Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
     print(f"{'scenario':14s} {'engine':10s} {'B':>6s} {'compile s':>9s} {'steps/s':>11s} {'vs C':>7s} {'torso Δ (m)':>11s}")
     for name in args.scenarios:
         sc = scm.load_scenario(name)
@@ -90,18 +97,15 @@ def main(argv=None) -> int:
         c_rate, c_qpos = c_engine(model, qpos0, args.steps)
         rows.append({"scenario": name, "engine": "mujoco C", "batch": 1, "compile_s": 0.0, "steps_per_s": c_rate,
                      "torso_delta_m": 0.0})
+        save()
         print(f"{name:14s} {'mujoco C':10s} {1:6d} {0.0:9.1f} {c_rate:11.0f} {1.0:7.2f} {0.0:11.2e}", flush=True)
         for B in args.sizes:
             comp, rate, qpos = mjx_engine(model, qpos0, args.steps, B, args.repeats)
             delta = float(np.linalg.norm(qpos[:3] - c_qpos[:3]))
             rows.append({"scenario": name, "engine": "mjx", "batch": B, "compile_s": comp, "steps_per_s": rate,
                          "torso_delta_m": delta})
+            save()
             print(f"{name:14s} {'mjx':10s} {B:6d} {comp:9.1f} {rate:11.0f} {rate / c_rate:7.2f} {delta:11.2e}", flush=True)
-    out = {"machine": vm.machine(("vfi_jax", "jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")),
-           "dtype": str(jnp.zeros(()).dtype), "steps": args.steps, "timestep_s": sim.scene["timestep"],
-           "timing": "best of --repeats calls after a warm-up; C engine: one Python loop", "rows": rows}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {args.out}")
     return 0
 

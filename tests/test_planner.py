@@ -158,8 +158,7 @@ def wall():
     return sc, plan(sc, seed=3, max_steps=16)
 
 
-@pytest.mark.slow  # ~2.5 min on 2 cores (70 s compile + ~70 s plan): CI is ~16.5 of its 20 min
-def test_wall_walking_small_reaches_the_goal_on_the_wall(wall):
+def test_wall_walking_small_reaches_the_goal_on_the_wall(wall):  # ~2.5 min: 70 s compile + 70 s plan
     sc, p = wall
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
     on_wall = p.stance_surface == sc.surface_names.index("wall")

@@ -544,6 +544,7 @@ def integrate_configuration(q, q_dot, tau):
     return jnp.concatenate([dq.rotation(x_new), dq.translation(x_new), theta], axis=-1)
 
 
+@jax.jit
 def home_configuration(robot: Robot, ground: float = 0.0) -> jax.Array:
     """The home posture ``(n_q,)``: torso level at the origin of (x, y), joints at
     ``robot.home_joints``, torso height such that the lowest foot sphere *touches* the
