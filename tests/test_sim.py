@@ -296,3 +296,26 @@ def test_validate_and_render_commands(flat, tmp_path, capsys):
     meta = reader.__next__()
     assert tuple(meta["size"]) == (160, 120)
     assert sum(1 for _ in reader) >= 2
+
+
+def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, capsys):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "validate_all.py"
+    spec = importlib.util.spec_from_file_location("validate_all", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main([str(tmp_path / "none"), "--out", str(tmp_path / "x.json")]) == 2
+    sc, p = short
+    for name in ("b-plan", "a-plan"):
+        pio.save_plan(p, tmp_path / "plans" / name)
+    out = tmp_path / "v.json"
+    assert script.main([str(tmp_path / "plans"), "--no-physics", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert [Path(r["plan"]).name for r in d["reports"]] == ["a-plan", "b-plan"]
+    assert all(r["verdict"] == "PASS" and not r["physics"] for r in d["reports"])
+    assert d["machine"]["platform"] == "cpu" and d["versions"]["mujoco"] == mujoco.__version__
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| a-plan")]
+    assert len(rows) == 1 and "| pass |" in rows[0]
