@@ -191,16 +191,19 @@ def test_zero_feasible_posture_qps_are_always_solved(seed, e_scale, w_scale):
         assert posture_violation(take(p, i), np.asarray(r.qd[i]), np.asarray(r.s[i])) <= VIOL
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open solver bug: in this batch of 16 (seed 2480, e ×10) lane 10 ends NUMERICAL_ERROR "
-    "at iteration 15 (a non-finite Newton step; dual residual 7.5e-8), although the same "
-    "problem solved alone converges; found by hypothesis, see docs/qp.md"))
-def test_known_batched_numerical_error_case():
+def test_a_non_finite_newton_step_is_retried_with_a_diagonal_shift():
+    """Found by hypothesis: in this batch of 16 (seed 2480, e ×10) lane 10's Newton matrix
+    lost positive definiteness at iteration 15 (the batched Cholesky rounds differently
+    from the single one) and the lane ended NUMERICAL_ERROR, though alone it converges.
+    The solver now repeats such a step with a relative diagonal shift (docs/qp.md)."""
     rng = np.random.default_rng(2480)
     p = random_posture_qps(rng, 16)
     p["e"] = p["e"] * 10.0
     r = qp.solve_posture_qp(**jnp_args(p))
     assert np.all(np.asarray(r.status) == Status.SOLVED)
+    single = qp.solve_posture_qp(**jnp_args(take(p, 10)))
+    assert abs(float(r.objective[10]) - float(single.objective)) <= 1e-7 * max(1.0, abs(float(single.objective)))
+    assert posture_violation(take(p, 10), np.asarray(r.qd[10]), np.asarray(r.s[10])) <= VIOL
 
 
 def test_padded_rows_change_nothing():

@@ -34,8 +34,10 @@ problem.
 Failure is data: nothing raises inside jit. Non-finite input (NaN anywhere, ±inf outside
 the bound vectors, a lower bound of +inf or an upper bound of −inf) gives
 ``Status.NON_FINITE_INPUT`` with x, residuals and objective 0; a lower bound above its upper
-bound gives ``Status.PRIMAL_INFEASIBLE`` at once (likewise zeros); an iterate that turns
-non-finite is discarded and the last finite one is returned with ``Status.NUMERICAL_ERROR``.
+bound gives ``Status.PRIMAL_INFEASIBLE`` at once (likewise zeros); a Newton step that turns
+non-finite is discarded — in float64 it is repeated with the Newton matrix's diagonal raised
+by a relative shift (10 ε, then 100× more per failure, up to √ε) — and when that does not
+help, or at once in float32, the last finite iterate is returned with ``Status.NUMERICAL_ERROR``.
 Outputs are always finite.
 
 Stopping test at tolerance tol: primal residual ≤ tol (absolute), dual residual ≤ tol times
@@ -67,6 +69,8 @@ _CPU_CHUNK = 16  # chunk="auto" on CPU
 _THETA_COLD = 1.0  # cold start: slacks ≥ 1, multipliers 1/t
 _THETA_WARM = 0.1  # warm start from x0: slacks ≥ 0.1, multipliers 0.01/t
 _REL_REG = 3e-15  # relative diagonal regularisation of the dense Newton matrix
+_SHIFT0_EPS = 10.0  # first dynamic shift after a non-finite step: 10 ε (relative)
+_MAX_SHIFT_EPS = 1.0  # give up (NUMERICAL_ERROR) once the shift would exceed √ε (float64)
 
 
 class Status(enum.IntEnum):
@@ -158,14 +162,14 @@ class _Dense:
     def CTz(self, z):
         return self.C.T @ z
 
-    def factor(self, d_c, d_x, reg, Ap):
-        """Factor K = P + Cᵀ diag(d_c) C + diag(d_x + reg) + ApᵀAp; return
-        solve(r, w) = (dx, C dx) with K dx = r − Cᵀ w."""
+    def factor(self, d_c, d_x, reg, Ap, shift=0.0):
+        """Factor K = P + Cᵀ diag(d_c) C + diag(d_x + reg) + ApᵀAp, its diagonal scaled by
+        1 + ``_REL_REG`` + shift; return solve(r, w) = (dx, C dx) with K dx = r − Cᵀ w."""
         K = self.P + (self.C.T * d_c) @ self.C + Ap.T @ Ap + jnp.diag(d_x + reg)
         # a relative diagonal shift keeps the factorisation finite when the weights span
         # ~1e20 (LPs near a degenerate vertex: without it the last Newton step of the
         # support-polygon LPs turned NaN — every one of 32 — with a shift of 1e-15 to 1e-12 all solve)
-        K = K + jnp.diag(_REL_REG * jnp.diag(K))
+        K = K + jnp.diag((_REL_REG + shift) * jnp.diag(K))
         L = jnp.linalg.cholesky(K)
 
         def solve(r, w):
@@ -197,14 +201,16 @@ class _Posture:
     def CTz(self, z):
         return jnp.concatenate([self.W.T @ z, -self.soft * z])
 
-    def factor(self, d_c, d_x, reg, Ap):
-        """As ``_Dense.factor``; Ap must vanish on the slack columns (eq. 12 acts on q̇)."""
+    def factor(self, d_c, d_x, reg, Ap, shift=0.0):
+        """As ``_Dense.factor`` (the relative shift only when ``shift`` > 0); Ap must vanish
+        on the slack columns (eq. 12 acts on q̇)."""
         n = self.n
         Ap = Ap[:, :n]
         d_q, d_s = d_x[:n], d_x[n:] + reg
         sigma = self.p_s + self.soft * d_c + d_s
         omega = d_c * (self.p_s + d_s) / sigma  # = d_c − (soft·d_c)²/σ without cancellation
         K = self.H + (self.W.T * omega) @ self.W + Ap.T @ Ap + jnp.diag(d_q + reg)
+        K = K + jnp.diag(shift * jnp.diag(K))
         L = jnp.linalg.cholesky(K)
         couple = self.soft * d_c / sigma
 
@@ -242,6 +248,9 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
     eps = jnp.finfo(dtype).eps
     reg = eps**0.75  # primal regularisation of K
     delta = eps**0.625  # equality regularisation δ (1e-10 in float64)
+    # retries of a non-finite step (below): float64 only — in float32 they turned 13–15 %
+    # NUMERICAL_ERROR lanes into 8–11 % MAX_ITER ones that ran all iterations (measured)
+    max_shift = _MAX_SHIFT_EPS * float(eps) ** 0.5 if dtype == jnp.float64 else 0.0
     up, dn = jnp.isfinite(hi), jnp.isfinite(lo)
     hi0, lo0 = jnp.where(up, hi, 0), jnp.where(dn, lo, 0)
     n_act = jnp.maximum(jnp.sum(up) + jnp.sum(dn), 1)
@@ -255,10 +264,10 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
     def gT(v):
         return kkt.CTz(v[:m]) + v[m:]
 
-    def factor(d):
+    def factor(d, shift=0.0):
         # [K Aᵀ; A −δI] [dx; dy] = [r1 − Gᵀw; r2] by (K + AᵀA/δ) dx = r1 − Gᵀw + Aᵀr2/δ and
         # dy = (A dx − r2)/δ; solve returns (dx, dy, G-rows of dx)
-        solve_k = kkt.factor(d[:m], d[m:], reg, A / jnp.sqrt(delta))
+        solve_k = kkt.factor(d[:m], d[m:], reg, A / jnp.sqrt(delta), shift)
 
         def solve(r1, w, r2):
             dx, Cdx = solve_k(r1 - w[m:] + A.T @ r2 / delta, w[:m])
@@ -334,9 +343,9 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
         return (dx, dy, dzu, dzl, dtu, dtl), alpha
 
     def body(carry):
-        state, res, it, _ = carry
+        state, res, it, _, shift = carry
         x, y, zu, zl, tu, tl = state
-        solve = factor(jnp.where(up, zu / tu, 0) + jnp.where(dn, zl / tl, 0))
+        solve = factor(jnp.where(up, zu / tu, 0) + jnp.where(dn, zl / tl, 0), shift)
         mu = res["gap"] / n_act
         # predictor (affine scaling), then Mehrotra's centring σ = (μ_aff / μ)³
         (_, _, dzu, dzl, dtu, dtl), a_aff = newton(state, res, solve, -tu * zu, -tl * zl)
@@ -353,17 +362,22 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
         alpha = jnp.minimum(1.0, _STEP_FRACTION * a_max)
         new = tuple(v + alpha * dv for v, dv in zip(state, step))
         new_res = residuals(new)
-        # a non-finite step is discarded (NaN or inf anywhere makes a sum non-finite)
+        # a non-finite step (NaN or inf anywhere makes a sum non-finite) is discarded and
+        # the iteration repeated with the Newton matrix's diagonal raised by a relative
+        # shift, 100× larger at each failure (dynamic regularisation: the residuals stay
+        # exact, so only the step is inexact); past _MAX_SHIFT the lane gives up
         finite = jnp.isfinite(sum(jnp.sum(v) for v in new) + jnp.sum(new_res["r_d"]))
-        status = jnp.where(finite, new_res["status"], Status.NUMERICAL_ERROR).astype(jnp.int32)
+        shift = jnp.where(finite, shift, jnp.maximum(100.0 * shift, _SHIFT0_EPS * eps))
+        status = jnp.where(finite, new_res["status"],
+                           jnp.where(shift > max_shift, Status.NUMERICAL_ERROR, res["status"]))
         state = jax.tree_util.tree_map(lambda u, v: jnp.where(finite, u, v), new, state)
         res = jax.tree_util.tree_map(lambda u, v: jnp.where(finite, u, v), new_res, res)
-        res["status"] = status
+        res["status"] = status.astype(jnp.int32)
         # (finished lanes of a vmapped batch are held by while_loop's own batching rule)
-        return state, res, it + 1, status != Status.MAX_ITER
+        return state, res, it + 1, status != Status.MAX_ITER, shift
 
     def cond(carry):
-        _, _, it, done = carry
+        _, _, it, done, _ = carry
         return (~done) & (it < max_iter)
 
     # starting point: x minimises ½xᵀ(P + GᵀG)x + qᵀx on Ax = b (cold) or is x0 (warm);
@@ -381,8 +395,8 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
     zl = jnp.where(dn, theta**2 / tl, 0)
     state = (x, jnp.zeros(b.shape, dtype), zu, zl, tu, tl)
     res = residuals(state)
-    carry = (state, res, jnp.int32(0), res["status"] != Status.MAX_ITER)
-    state, res, it, _ = jax.lax.while_loop(cond, body, carry)
+    carry = (state, res, jnp.int32(0), res["status"] != Status.MAX_ITER, jnp.zeros((), dtype))
+    state, res, it, _, _ = jax.lax.while_loop(cond, body, carry)
     x, y, zu, zl, _, _ = state
     return x, y, zu, zl, it, res["status"]
 
