@@ -24,10 +24,16 @@ from vfi_jax import machine as vm
 
 
 def _validate(args):
+    """One plan's report; a plan that cannot be validated gives an ERROR report (the
+    others still run)."""
     path, physics = args
     from vfi_jax.sim.report import validate_plan
 
-    return validate_plan(path, physics=physics)
+    try:
+        return validate_plan(path, physics=physics)
+    except Exception as e:  # noqa: BLE001 — reported, not raised: one bad plan must not stop the run
+        return {"verdict": "ERROR", "summary": f"ERROR {path}: {type(e).__name__}: {e}", "plan": path,
+                "physics": physics, "checks": []}
 
 
 def _worst(report, name):
@@ -44,17 +50,22 @@ KINEMATIC = ("contact_drift", "contact_on_surface", "penetration", "joint_limits
 REPLAY = ("simulation", "torso_position", "torso_orientation", "contact_slip")
 
 
-def table(reports) -> str:
-    """The markdown table of docs/validation.md (lengths in mm / cm as headed)."""
+def table(reports, root=None) -> str:
+    """The markdown table of docs/validation.md (lengths in mm / cm as headed); plans are
+    named by their path below ``root``."""
     fmt = lambda v, scale, nd: "—" if v is None else f"{v * scale:.{nd}f}"  # noqa: E731
     lines = ["| plan | kinematic | balance margin (mm) | penetration beyond allowance (mm) | physics replay "
              "| top torso speed (m/s) | torso error (cm) | torso angle (rad) | slip (mm) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in reports:
+        name = Path(r["plan"]).relative_to(root) if root else Path(r["plan"]).name
+        if r["verdict"] == "ERROR":
+            lines.append(f"| {name} | ERROR | " + " | ".join(["—"] * 7) + " |")
+            continue
         diverged = any(c["name"] == "simulation" and not c["passed"] for c in r["checks"])
         after = (lambda v, s, n: "diverged") if diverged else fmt  # errors of a diverged run mean nothing
         lines.append(" | ".join([
-            f"| {Path(r['plan']).name}", _failed(r, KINEMATIC), fmt(_worst(r, "balance"), 1e3, 1),
+            f"| {name}", _failed(r, KINEMATIC), fmt(_worst(r, "balance"), 1e3, 1),
             fmt(_worst(r, "penetration"), 1e3, 1), _failed(r, REPLAY) if r["physics"] else "—",
             fmt(_worst(r, "simulation"), 1.0, 2), after(_worst(r, "torso_position"), 1e2, 1),
             after(_worst(r, "torso_orientation"), 1.0, 3), after(_worst(r, "contact_slip"), 1e3, 1)]) + " |")
@@ -81,9 +92,9 @@ def main(argv=None) -> int:
         reports = [_validate(w) for w in work]
     for r in reports:
         print(r["summary"])
-    print(table(reports))
+    print(table(reports, root))
     out = {"machine": vm.device(), "versions": vm.versions(("vfi_jax", "jax", "numpy", "scipy", "mujoco")),
-           "dtype": "float64", "reports": reports}
+           "dtypes": sorted({str(r.get("dtype")) for r in reports}), "reports": reports}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1, default=str) + "\n")
     print(f"wrote {args.out}: {sum(r['verdict'] == 'PASS' for r in reports)} of {len(reports)} pass")

@@ -206,6 +206,49 @@ def test_a_non_finite_newton_step_is_retried_with_a_diagonal_shift():
     assert posture_violation(take(p, 10), np.asarray(r.qd[10]), np.asarray(r.s[10])) <= VIOL
 
 
+class _FailingUntilShifted(qp._Dense):
+    """A dense Newton matrix whose solves return NaN while the dynamic shift is below
+    ``threshold`` (a stand-in for a Cholesky that breaks down)."""
+
+    def __init__(self, P, C, threshold):
+        super().__init__(P, C)
+        self.threshold = threshold
+
+    def factor(self, d_c, d_x, reg, Ap, shift=0.0):
+        solve = super().factor(d_c, d_x, reg, Ap, shift)
+
+        def broken(r, w):
+            dx, Cdx = solve(r, w)
+            bad = jnp.where(shift >= self.threshold, 0.0, jnp.nan)
+            return dx + bad, Cdx + bad
+
+        return broken
+
+
+@pytest.mark.parametrize("dtype, threshold, status, retries", [
+    (jnp.float64, 1e-14, Status.SOLVED, 2),  # shifts 2.2e-15, then 2.2e-13 ≥ 1e-14
+    (jnp.float64, 1e-7, Status.NUMERICAL_ERROR, 4),  # the next shift, 2.2e-7, is past √ε
+    (jnp.float32, 1e-30, Status.NUMERICAL_ERROR, 0),  # float32 gives up at once
+])
+def test_non_finite_steps_are_retried_with_growing_shifts_up_to_sqrt_eps(dtype, threshold, status, retries):
+    rng = np.random.default_rng(8)
+    n, m = 6, 4
+    M = rng.normal(size=(n, n))
+    P, q, C = M @ M.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n))
+    lo, hi = np.r_[np.full(m, -1.0), np.full(n, -np.inf)], np.r_[np.full(m, 1.0), np.full(n, np.inf)]
+    args = [jnp.asarray(a, dtype) for a in (q, np.zeros((0, n)), np.zeros(0), lo, hi)]
+    clean = qp._ipm(qp._Dense(jnp.asarray(P, dtype), jnp.asarray(C, dtype)), *args,
+                    jnp.zeros(n, dtype), 1e-9 if dtype == jnp.float64 else 1e-4, 50, 0.0)
+    kkt = _FailingUntilShifted(jnp.asarray(P, dtype), jnp.asarray(C, dtype), threshold)
+    x, _, _, _, it, st = qp._ipm(kkt, *args, jnp.zeros(n, dtype), 1e-9 if dtype == jnp.float64 else 1e-4, 50, 0.0)
+    assert int(st) == status and bool(jnp.all(jnp.isfinite(x)))
+    if status == Status.SOLVED:  # each finite step lowers the shift again, so failures recur
+        assert int(clean[5]) == Status.SOLVED and int(it) >= int(clean[4]) + retries
+        np.testing.assert_allclose(x, clean[0], atol=1e-8)
+    else:
+        assert int(it) == retries + 1  # the failures, each one iteration
+
+
 def test_padded_rows_change_nothing():
     p = random_posture_qps(np.random.default_rng(3), 8)
     pad = 16

@@ -263,6 +263,20 @@ def test_a_diverging_simulation_fails_the_simulation_check(short, sim):
     s = _check(r, "simulation")
     assert not s["passed"] and s["worst"] > sim.replay["max_speed"]
     assert s["where"]["stopped_at"] < sim.replay["settle_s"]  # stopped at once, not run to the end
+    assert s["where"]["cause"] == "speed"
+
+
+def test_a_mujoco_instability_warning_fails_the_simulation_check(short, sim, monkeypatch):
+    from vfi_jax.sim import replay
+
+    sc, p = short
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
+    # NaN joint torques make qacc NaN: MuJoCo warns, resets the state to time 0 and goes on
+    monkeypatch.setattr(replay, "feedforward", lambda plan, *a, **k: (np.full((len(plan.q), 18), np.nan), 0))
+    checks, _ = replay.replay_checks(p, model, sc, sim)
+    s = next(c for c in checks if c.name == "simulation")
+    assert not s.passed and s.where["cause"] == "warning mjWARN_BADQACC"
+    assert 0.0 < s.where["stopped_at"] <= 2 * model.opt.timestep  # the first step, not the reset time
 
 
 # --- the commands -------------------------------------------------------------------
@@ -316,6 +330,13 @@ def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, c
     d = json.loads(out.read_text())
     assert [Path(r["plan"]).name for r in d["reports"]] == ["a-plan", "b-plan"]
     assert all(r["verdict"] == "PASS" and not r["physics"] for r in d["reports"])
-    assert d["machine"]["platform"] == "cpu" and d["versions"]["mujoco"] == mujoco.__version__
-    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| a-plan")]
+    assert d["versions"]["mujoco"] == mujoco.__version__ and d["dtypes"] == [p.meta["dtype"]]
+    out_lines = capsys.readouterr().out.splitlines()
+    rows = [line for line in out_lines if line.startswith("| a-plan")]
     assert len(rows) == 1 and "| pass |" in rows[0]
+    # a broken plan is an ERROR row; the others are still validated
+    (tmp_path / "plans" / "b-plan" / "plan.npz").write_bytes(b"not a plan")
+    assert script.main([str(tmp_path / "plans"), "--no-physics", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert [r["verdict"] for r in d["reports"]] == ["PASS", "ERROR"]
+    assert any(line.startswith("| b-plan | ERROR |") for line in capsys.readouterr().out.splitlines())

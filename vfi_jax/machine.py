@@ -1,7 +1,7 @@
 """What a result was measured on: CPU, JAX device and package versions.
 
-Every benchmark JSON, ``plan.json`` and validation report records these, so a number can
-be traced to its machine (the standards: machine, versions and dtype with every result).
+The benchmark scripts' JSON, ``plan.json`` and ``scripts/validate_all.py``'s JSON record
+these, so a number can be traced to its machine and software.
 """
 
 from __future__ import annotations

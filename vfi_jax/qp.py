@@ -45,7 +45,8 @@ the largest of ‖q‖∞, ‖Px‖∞, ‖Aᵀy‖∞, ‖Cᵀz‖∞, ‖z_x�
 (the posture objective includes ‖e‖², so this is relative to the paper's cost); scales are
 floored at machine ε, so tiny problems stay accurate. Defaults: 1e-9 in float64 (measured:
 violation ≤ 1e-9, objective gap ≤ 1e-9 relative), 1e-4 in float32 (measured on SOLVED lanes:
-violation ≤ 1e-4, gap ≤ 1e-3; some 5–10 % of float32 posture solves end NUMERICAL_ERROR).
+violation ≤ 1e-4, gap ≤ 1e-3; 13–15 % of the benchmark family's float32 solves end
+NUMERICAL_ERROR, three seeds of 300).
 
 ``backend="jaxopt_osqp"`` solves the same problems with jaxopt's ``BoxOSQP`` (ADMM,
 imported lazily), a selectable alternative and a benchmark baseline.
@@ -69,8 +70,8 @@ _CPU_CHUNK = 16  # chunk="auto" on CPU
 _THETA_COLD = 1.0  # cold start: slacks ≥ 1, multipliers 1/t
 _THETA_WARM = 0.1  # warm start from x0: slacks ≥ 0.1, multipliers 0.01/t
 _REL_REG = 3e-15  # relative diagonal regularisation of the dense Newton matrix
-_SHIFT0_EPS = 10.0  # first dynamic shift after a non-finite step: 10 ε (relative)
-_MAX_SHIFT_EPS = 1.0  # give up (NUMERICAL_ERROR) once the shift would exceed √ε (float64)
+_FIRST_SHIFT_EPS = 10.0  # first dynamic shift after a non-finite step: 10 ε (relative)
+_MAX_SHIFT_SQRT_EPS = 1.0  # give up (NUMERICAL_ERROR) once the shift would exceed √ε (float64)
 
 
 class Status(enum.IntEnum):
@@ -250,7 +251,7 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
     delta = eps**0.625  # equality regularisation δ (1e-10 in float64)
     # retries of a non-finite step (below): float64 only — in float32 they turned 13–15 %
     # NUMERICAL_ERROR lanes into 8–11 % MAX_ITER ones that ran all iterations (measured)
-    max_shift = _MAX_SHIFT_EPS * float(eps) ** 0.5 if dtype == jnp.float64 else 0.0
+    max_shift = _MAX_SHIFT_SQRT_EPS * float(eps) ** 0.5 if dtype == jnp.float64 else 0.0
     up, dn = jnp.isfinite(hi), jnp.isfinite(lo)
     hi0, lo0 = jnp.where(up, hi, 0), jnp.where(dn, lo, 0)
     n_act = jnp.maximum(jnp.sum(up) + jnp.sum(dn), 1)
@@ -365,9 +366,13 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
         # a non-finite step (NaN or inf anywhere makes a sum non-finite) is discarded and
         # the iteration repeated with the Newton matrix's diagonal raised by a relative
         # shift, 100× larger at each failure (dynamic regularisation: the residuals stay
-        # exact, so only the step is inexact); past _MAX_SHIFT the lane gives up
+        # exact, so only the step is inexact); past max_shift the lane gives up. A retry
+        # counts as an iteration. After a finite step the shift falls 100× (to 0 below its
+        # first value): a shift kept on slows convergence (measured: a relative shift of
+        # 2e-11 in every step stalls a 6-variable QP at MAX_ITER that solves in 9 without)
         finite = jnp.isfinite(sum(jnp.sum(v) for v in new) + jnp.sum(new_res["r_d"]))
-        shift = jnp.where(finite, shift, jnp.maximum(100.0 * shift, _SHIFT0_EPS * eps))
+        first = _FIRST_SHIFT_EPS * eps
+        shift = jnp.where(finite, jnp.where(shift > first, shift / 100.0, 0.0), jnp.maximum(100.0 * shift, first))
         status = jnp.where(finite, new_res["status"],
                            jnp.where(shift > max_shift, Status.NUMERICAL_ERROR, res["status"]))
         state = jax.tree_util.tree_map(lambda u, v: jnp.where(finite, u, v), new, state)
@@ -398,7 +403,11 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
     carry = (state, res, jnp.int32(0), res["status"] != Status.MAX_ITER, jnp.zeros((), dtype))
     state, res, it, _, _ = jax.lax.while_loop(cond, body, carry)
     x, y, zu, zl, _, _ = state
-    return x, y, zu, zl, it, res["status"]
+    # a start that is already non-finite (its factorisation broke) returns zeros
+    finite = _all_finite(x, y, zu, zl)
+    status = jnp.where(finite, res["status"], Status.NUMERICAL_ERROR).astype(jnp.int32)
+    x, y, zu, zl = (jnp.where(finite, v, 0) for v in (x, y, zu, zl))
+    return x, y, zu, zl, it, status
 
 
 def _rows_residual(kkt, q, A, b, lo, hi, x, y, zu, zl):

@@ -28,7 +28,8 @@ Checks (each with its worst value and where):
   MuJoCo raised no instability warning (bad qpos / qvel / qacc, on which it resets the
   state and goes on), and the torso never moved faster than ``max_speed`` (m/s; a
   quasi-static replay moves it at ``torso_speed``, a fall from the scene's height at a few
-  m/s). Worst value: the torso's highest speed.
+  m/s). Worst value: the torso's highest speed; ``where`` says why (``cause``: speed, a
+  MuJoCo warning or a non-finite state) and when (``stopped_at``) a diverged replay stopped.
 """
 
 from __future__ import annotations
@@ -157,7 +158,8 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
         return i, (1 - w) * theta[i - 1] + w * theta[i], (1 - w) * tau[i - 1] + w * tau[i]
 
     unstable = [mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC]
-    top_speed = [0.0, 0.0]  # the torso's highest speed (m/s) and when (s)
+    top_speed = [0.0, 0.0]  # the torso's highest finite speed (m/s) and when (s)
+    diverged = {}  # why and when the replay stopped, if it did
 
     def run_until(t_end, s_of_t):
         """Step to time t_end; False as soon as the simulation diverges."""
@@ -167,13 +169,20 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
             if n % every == 0:
                 keep_contacts(i)
             data.ctrl[:], data.qfrc_applied[6:] = th + offset, tq
+            t = data.time  # MuJoCo resets the state (time 0) on a bad qpos / qvel / qacc
             mujoco.mj_step(model, data)
             n += 1
             speed = float(np.linalg.norm(data.qvel[:3]))
-            if not speed <= top_speed[0]:  # also true for NaN
+            if np.isfinite(speed) and speed > top_speed[0]:
                 top_speed[:] = speed, data.time
-            if (not np.all(np.isfinite(data.qpos)) or speed > rp["max_speed"]
-                    or any(data.warning[w].number for w in unstable)):
+            bad = [mujoco.mjtWarning(w).name for w in unstable if data.warning[w].number]
+            if bad:
+                diverged.update(cause="warning " + ", ".join(bad), stopped_at=round(t + dt, 3))
+            elif not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+                diverged.update(cause="non-finite state", stopped_at=round(t + dt, 3))
+            elif speed > rp["max_speed"]:
+                diverged.update(cause="speed", stopped_at=round(data.time, 3))
+            if diverged:
                 return False
         return True
 
@@ -192,7 +201,7 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
     end_torso = data.qpos[:7].copy() if held else np.full(7, np.nan)
 
     checks = [Check("simulation", bool(held), top_speed[0], rp["max_speed"], "m/s",
-                    {"time": round(top_speed[1], 3), "stopped_at": round(float(data.time), 3),
+                    {"time": round(top_speed[1], 3), **diverged,
                      "warnings": {mujoco.mjtWarning(i).name: int(w.number)
                                   for i, w in enumerate(data.warning) if w.number},
                      "samples_without_static_forces": int(missing)},

@@ -46,16 +46,18 @@ def validate_plan(plan, scenario=None, sim=None, physics=True, name=None) -> dic
         checks += replay_checks(plan, model, scenario, sim)[0]
     t2 = time.perf_counter()
     failed = [c for c in checks if not c.passed]
-    where = lambda c: ", ".join(f"{k} {v}" for k, v in c.where.items() if k in ("sample", "step", "stance", "foot", "geom", "joint", "time"))  # noqa: E731
+    where = lambda c: ", ".join(f"{k} {v}" for k, v in c.where.items() if k in ("sample", "step", "stance", "foot", "geom", "joint", "stopped_at"))  # noqa: E731
     name = name or source or f"{plan.meta['scenario']} seed {plan.meta['seed']}"
     if failed:
         summary = f"FAIL {name}: " + "; ".join(
-            f"{c.name} {c.worst:.4g} {c.unit} > {c.tolerance:.4g} ({where(c)})" for c in failed)
+            f"{c.name}: {c.where['cause']} ({where(c)})" if c.where.get("cause", "speed") != "speed"
+            else f"{c.name} {c.worst:.4g} {c.unit} > {c.tolerance:.4g} ({where(c)})" for c in failed)
     else:
         summary = f"PASS {name}: {len(checks)} checks" + ("" if physics else " (kinematic only)")
     return {
         "verdict": "FAIL" if failed else "PASS", "summary": summary, "plan": name if source is None else source,
-        "scenario": plan.meta["scenario"], "seed": plan.meta.get("seed"), "physics": physics,
+        "scenario": plan.meta["scenario"], "seed": plan.meta.get("seed"), "dtype": plan.meta.get("dtype"),
+        "physics": physics,
         "checks": [c.as_dict() for c in checks], "settings": sim.__dict__,
         "time_s": {"kinematic": t1 - t0, "replay": t2 - t1}, "mujoco": mujoco.__version__,
     }
