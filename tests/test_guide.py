@@ -42,11 +42,25 @@ def test_single_waypoint_path(rng):
     np.testing.assert_allclose(c.end, [1.0, 2.0, 3.0])
 
 
+def _remaining(p_U, wp):
+    """Guide length left from a point p_U on the polyline ``wp`` to its end, by walking the
+    segments in NumPy (the oracle for U_F's progress term)."""
+    wp = np.asarray(wp)
+    for k in range(len(wp) - 1):
+        a, b = wp[k], wp[k + 1]
+        ab = b - a
+        t = np.dot(p_U - a, ab) / np.dot(ab, ab)
+        if np.linalg.norm(a + t * ab - p_U) < 1e-12 and -1e-12 <= t <= 1 + 1e-12:
+            last = k  # the last segment holding p_U (ties at a waypoint: the later one)
+    return np.linalg.norm(wp[last + 1] - p_U) + sum(np.linalg.norm(wp[j + 1] - wp[j]) for j in range(last + 1, len(wp) - 1))
+
+
 def test_potential_jacobian_matches_finite_differences_and_analytic_form(rng):
     """Inside a segment J_U is U_F's derivative (finite differences); everywhere it is the
-    analytic form of §4.4 with p_U moving along the segment (ŝŝᵀ), also where the
-    projection is clamped to a waypoint — there the true derivative of the clamped
-    potential would lose the progress term (see the next test)."""
+    analytic form β·2(p_F − p_U)ᵀ(I − ŝŝᵀ) − γ·2R ŝᵀ (R the guide length left from p_U),
+    with p_U moving along the segment, also where the projection is clamped to a waypoint —
+    there the true derivative of the clamped potential would lose the progress term (see
+    the next test). The value is β‖p_F − p_U‖² + γR², R walked in NumPy."""
     beta, gamma = 2.0, 0.7
     wp = jnp.asarray(np.array([[0.0, 0, 0], [0.4, 0.1, 0], [0.8, 0.0, 0.1], [1.2, 0.2, 0.1]]))
     # a foot driven by a random linear map of q (so J_F is not the identity)
@@ -62,8 +76,10 @@ def test_potential_jacobian_matches_finite_differences_and_analytic_form(rng):
         sdir = (wp[k + 1] - wp[k]) / jnp.linalg.norm(wp[k + 1] - wp[k])
         P = jnp.outer(sdir, sdir)
         pF = A @ q
+        R = _remaining(np.asarray(c.point), wp)
+        np.testing.assert_allclose(U, beta * float(jnp.sum((pF - c.point) ** 2)) + gamma * R**2, rtol=1e-12)
         J_line = 2.0 * (pF - c.point) @ (jnp.eye(3) - P) @ A
-        J_prog = 2.0 * (c.point - c.end) @ P @ A
+        J_prog = -2.0 * R * sdir @ A
         np.testing.assert_allclose(J, beta * J_line + gamma * J_prog, rtol=1e-9, atol=1e-12)
         if 1e-6 < float(c.s) < 1 - 1e-6:
             n_interior += 1
@@ -84,10 +100,20 @@ def test_potential_gradient_at_a_waypoint_points_along_the_path():
         np.testing.assert_allclose(g, [-2 * 0.5 * 0.2, 0.0, 0.0], atol=1e-8)
 
 
-def test_potential_decreases_along_the_path():
+def test_potential_decreases_along_the_whole_path_through_its_waypoints():
+    """U_F falls monotonically from the first waypoint to the last, with no jump at the
+    interior waypoint (x = 1; the paper's segment-end form is 0 there and 1 just past it,
+    a minimum placement cannot leave), and is continuous on a bent path's corner."""
     wp = jnp.asarray(np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]]))
-    U = [float(guide.foot_potential(jnp.array([x, 0.1, 0.0]), wp, 3, 1.0, 1.0)) for x in np.linspace(0, 2, 21)]
-    assert np.all(np.diff(U[:10]) < 0) and np.all(np.diff(U[10:]) < 0)
+    xs = np.linspace(0, 2, 201)
+    U = np.array([float(guide.foot_potential(jnp.array([x, 0.1, 0.0]), wp, 3, 1.0, 1.0)) for x in xs])
+    assert np.all(np.diff(U) < 0)
+    np.testing.assert_allclose(U, 0.1**2 + (2.0 - xs) ** 2, rtol=1e-12)
+    bent = jnp.asarray(np.array([[0.0, 0, 0], [1.0, 0, 0], [1.0, 1.0, 0]]))
+    near = [float(guide.foot_potential(jnp.array([1.0 + d, d, 0.0]), bent, 3, 1.0, 0.5)) for d in (-1e-7, 0.0, 1e-7)]
+    np.testing.assert_allclose(near, 0.5 * 1.0**2, atol=1e-6)
+    g = jax.grad(guide.foot_potential)(jnp.array([1.0 - 1e-9, 0.0, 0.0]), bent, 3, 1.0, 0.5)
+    assert float(g[0]) < -0.9  # still pulled on towards the corner, not stalled
 
 
 def test_desired_orientation_interpolates_waypoints(rng):

@@ -144,9 +144,21 @@ def closest_point(p, waypoints, n_real) -> PolylinePoint:
 
 
 def foot_potential(p_F, waypoints, n_real, beta, gamma):
-    """U_F = β D(p_F, p_U) + γ D(p_U, p_T) (m², §4.4) for one foot position p_F (3,)."""
+    """U_F = β D(p_F, p_U) + γ R(p_U)² (m², §4.4) for one foot position p_F (3,), with
+    R the guide length left from p_U to the path's *last* waypoint.
+
+    The paper's progress term is D(p_U, p_T) to the end p_T of p_U's own segment; for a
+    one-segment guide that is R² and the two agree to the bit (the extra terms below are
+    exactly zero). On a longer guide the paper's U_F is zero at every interior waypoint
+    and jumps up just past it, so placement, which only lowers U_F, cannot carry a foot
+    past a waypoint (docs/posture.md: chimney_walking's front feet stopped at theirs).
+    R² = ((1 − s) L_k + L_after)² = D(p_U, p_T) + 2 (1 − s) L_k L_after + L_after² is
+    continuous along the whole path, its gradient −2 R ŝ (ŝ the segment's direction)."""
     c = closest_point(p_F, waypoints, n_real)
-    return beta * jnp.sum((p_F - c.point) ** 2) + gamma * jnp.sum((c.point - c.end) ** 2)
+    L = _segment_lengths(waypoints, n_real)
+    after = jnp.sum(jnp.where(jnp.arange(L.shape[0]) > c.segment, L, 0.0))
+    progress = jnp.sum((c.point - c.end) ** 2) + 2.0 * (1.0 - c.s) * L[c.segment] * after + after**2
+    return beta * jnp.sum((p_F - c.point) ** 2) + gamma * progress
 
 
 def foot_potential_and_jacobian(p_F, J_F, waypoints, n_real, beta, gamma):
