@@ -42,25 +42,11 @@ def test_single_waypoint_path(rng):
     np.testing.assert_allclose(c.end, [1.0, 2.0, 3.0])
 
 
-def _remaining(p_U, wp):
-    """Guide length left from a point p_U on the polyline ``wp`` to its end, by walking the
-    segments in NumPy (the oracle for U_F's progress term)."""
-    wp = np.asarray(wp)
-    for k in range(len(wp) - 1):
-        a, b = wp[k], wp[k + 1]
-        ab = b - a
-        t = np.dot(p_U - a, ab) / np.dot(ab, ab)
-        if np.linalg.norm(a + t * ab - p_U) < 1e-12 and -1e-12 <= t <= 1 + 1e-12:
-            last = k  # the last segment holding p_U (ties at a waypoint: the later one)
-    return np.linalg.norm(wp[last + 1] - p_U) + sum(np.linalg.norm(wp[j + 1] - wp[j]) for j in range(last + 1, len(wp) - 1))
-
-
 def test_potential_jacobian_matches_finite_differences_and_analytic_form(rng):
     """Inside a segment J_U is U_F's derivative (finite differences); everywhere it is the
-    analytic form β·2(p_F − p_U)ᵀ(I − ŝŝᵀ) − γ·2R ŝᵀ (R the guide length left from p_U),
-    with p_U moving along the segment, also where the projection is clamped to a waypoint —
-    there the true derivative of the clamped potential would lose the progress term (see
-    the next test). The value is β‖p_F − p_U‖² + γR², R walked in NumPy."""
+    analytic form of §4.4 with p_U moving along the segment (ŝŝᵀ), also where the
+    projection is clamped to a waypoint — there the true derivative of the clamped
+    potential would lose the progress term (see the next test)."""
     beta, gamma = 2.0, 0.7
     wp = jnp.asarray(np.array([[0.0, 0, 0], [0.4, 0.1, 0], [0.8, 0.0, 0.1], [1.2, 0.2, 0.1]]))
     # a foot driven by a random linear map of q (so J_F is not the identity)
@@ -76,10 +62,8 @@ def test_potential_jacobian_matches_finite_differences_and_analytic_form(rng):
         sdir = (wp[k + 1] - wp[k]) / jnp.linalg.norm(wp[k + 1] - wp[k])
         P = jnp.outer(sdir, sdir)
         pF = A @ q
-        R = _remaining(np.asarray(c.point), wp)
-        np.testing.assert_allclose(U, beta * float(jnp.sum((pF - c.point) ** 2)) + gamma * R**2, rtol=1e-12)
         J_line = 2.0 * (pF - c.point) @ (jnp.eye(3) - P) @ A
-        J_prog = -2.0 * R * sdir @ A
+        J_prog = 2.0 * (c.point - c.end) @ P @ A
         np.testing.assert_allclose(J, beta * J_line + gamma * J_prog, rtol=1e-9, atol=1e-12)
         if 1e-6 < float(c.s) < 1 - 1e-6:
             n_interior += 1
@@ -100,20 +84,55 @@ def test_potential_gradient_at_a_waypoint_points_along_the_path():
         np.testing.assert_allclose(g, [-2 * 0.5 * 0.2, 0.0, 0.0], atol=1e-8)
 
 
-def test_potential_decreases_along_the_whole_path_through_its_waypoints():
-    """U_F falls monotonically from the first waypoint to the last, with no jump at the
-    interior waypoint (x = 1; the paper's segment-end form is 0 there and 1 just past it,
-    a minimum placement cannot leave), and is continuous on a bent path's corner."""
+def test_potential_decreases_along_the_path():
     wp = jnp.asarray(np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]]))
-    xs = np.linspace(0, 2, 201)
-    U = np.array([float(guide.foot_potential(jnp.array([x, 0.1, 0.0]), wp, 3, 1.0, 1.0)) for x in xs])
-    assert np.all(np.diff(U) < 0)
-    np.testing.assert_allclose(U, 0.1**2 + (2.0 - xs) ** 2, rtol=1e-12)
-    bent = jnp.asarray(np.array([[0.0, 0, 0], [1.0, 0, 0], [1.0, 1.0, 0]]))
-    near = [float(guide.foot_potential(jnp.array([1.0 + d, d, 0.0]), bent, 3, 1.0, 0.5)) for d in (-1e-7, 0.0, 1e-7)]
-    np.testing.assert_allclose(near, 0.5 * 1.0**2, atol=1e-6)
-    g = jax.grad(guide.foot_potential)(jnp.array([1.0 - 1e-9, 0.0, 0.0]), bent, 3, 1.0, 0.5)
-    assert float(g[0]) < -0.9  # still pulled on towards the corner, not stalled
+    U = [float(guide.foot_potential(jnp.array([x, 0.1, 0.0]), wp, 3, 1.0, 1.0)) for x in np.linspace(0, 2, 21)]
+    assert np.all(np.diff(U[:10]) < 0) and np.all(np.diff(U[10:]) < 0)
+
+
+def _descend(wp, handover, steps=400, rate=0.25):
+    """A foot on the plane z = 0 following −∇U_F with a damped step (the placement
+    stage's task, without constraints); returns its path (steps + 1, 3)."""
+    grad = jax.jit(jax.grad(lambda p: guide.foot_potential(p, wp, wp.shape[0], 1.0, 0.5, handover)))
+    p, path = jnp.array([0.02, 0.01, 0.0]), []
+    for _ in range(steps):
+        path.append(p)
+        g = grad(p).at[2].set(0.0)
+        p = p - rate * g / jnp.maximum(1.0, 10.0 * jnp.linalg.norm(g))  # ≤ 2.5 cm per step
+    return np.array(path + [p])
+
+
+def test_waypoint_handover_carries_a_descending_foot_past_interior_waypoints():
+    """With the paper's U_F (handover 0) a foot descending U_F parks in front of the first
+    interior waypoint (x = 0.3, U_F → 0 there); with a 2 cm handover it passes both interior
+    waypoints, turns the corner and ends at the guide's end."""
+    wp = jnp.asarray(np.array([[0.0, 0, 0], [0.3, 0, 0], [0.6, 0.1, 0], [0.9, 0.1, 0]]))
+    paper = _descend(wp, 0.0)
+    assert 0.27 < paper[-1, 0] < 0.3 and abs(paper[-1, 1]) < 0.01, paper[-1]
+    ours = _descend(wp, 0.02)
+    np.testing.assert_allclose(ours[-1], [0.9, 0.1, 0.0], atol=5e-3)
+    assert np.all(np.diff(ours[:, 0]) > -1e-9)  # never turns back
+
+
+def test_waypoint_handover_is_the_next_segment_within_its_distance_only():
+    """Within the handover distance of an interior waypoint U_F is the next segment's
+    (β D(p_F, w_{k+1}) + γ L_{k+1}² while p_F is behind it); farther away, at the last
+    waypoint, on a one-segment guide, or with handover 0 it is the paper's, bit for bit."""
+    wp = jnp.asarray(np.array([[0.0, 0, 0], [0.3, 0, 0], [0.3, 0.4, 0]]))
+    U = lambda p, h, n=3: float(guide.foot_potential(jnp.asarray(p), wp, n, 2.0, 0.5, h))
+    p = [0.29, -0.002, 0.0]  # 1 cm before the corner, behind the next segment's start
+    np.testing.assert_allclose(U(p, 0.02), 2.0 * (0.01**2 + 0.002**2) + 0.5 * 0.4**2, rtol=1e-12)
+    np.testing.assert_allclose(U(p, 0.0), 2.0 * 0.002**2 + 0.5 * 0.01**2, rtol=1e-12)
+    far = [0.25, 0.002, 0.0]  # 5 cm before it: the paper's
+    assert U(far, 0.02) == U(far, 0.0)
+    end = [0.302, 0.39, 0.0]  # 1 cm before the last waypoint: nothing to hand over to
+    assert U(end, 0.02) == U(end, 0.0)
+    one = [0.29, -0.002, 0.0]  # the same point on the first segment alone (n_real = 2)
+    assert U(one, 0.02, 2) == U(one, 0.0, 2)
+    g = jax.grad(lambda q: guide.foot_potential(q, wp, 3, 2.0, 0.5, 0.02))(jnp.asarray(p))
+    # p_U moves with p_F along the next segment (straight-through), so the line term
+    # keeps only its x part and the progress term pulls along +y
+    np.testing.assert_allclose(g, [-2 * 2.0 * 0.01, -2 * 0.5 * 0.4, 0.0], atol=1e-12)
 
 
 def test_desired_orientation_interpolates_waypoints(rng):

@@ -143,28 +143,30 @@ def closest_point(p, waypoints, n_real) -> PolylinePoint:
     return PolylinePoint(point=ak + s * (bk - ak), segment=k, s=s, end=bk)
 
 
-def foot_potential(p_F, waypoints, n_real, beta, gamma):
-    """U_F = β D(p_F, p_U) + γ R(p_U)² (m², §4.4) for one foot position p_F (3,), with
-    R the guide length left from p_U to the path's *last* waypoint.
+def foot_potential(p_F, waypoints, n_real, beta, gamma, handover=0.0):
+    """U_F = β D(p_F, p_U) + γ D(p_U, p_T) (m², §4.4) for one foot position p_F (3,).
 
-    The paper's progress term is D(p_U, p_T) to the end p_T of p_U's own segment; for a
-    one-segment guide that is R² and the two agree to the bit (the extra terms below are
-    exactly zero). On a longer guide the paper's U_F is zero at every interior waypoint
-    and jumps up just past it, so placement, which only lowers U_F, cannot carry a foot
-    past a waypoint (docs/posture.md: chimney_walking's front feet stopped at theirs).
-    R² = ((1 − s) L_k + L_after)² = D(p_U, p_T) + 2 (1 − s) L_k L_after + L_after² is
-    continuous along the whole path, its gradient −2 R ŝ (ŝ the segment's direction)."""
+    ``handover`` (m, static): where p_U lies within this distance of an *interior*
+    waypoint ahead, p_U and p_T are taken on the next segment instead (p_U its start
+    while p_F is behind it). The paper's U_F is 0 at every interior waypoint and jumps
+    to γ·(next segment's length)² just past it, so placement, which lowers U_F, parks the
+    foot in front of the waypoint (docs/posture.md: chimney_walking's front feet). With
+    0, or on a one-segment guide, this is the paper's U_F unchanged."""
     c = closest_point(p_F, waypoints, n_real)
-    L = _segment_lengths(waypoints, n_real)
-    after = jnp.sum(jnp.where(jnp.arange(L.shape[0]) > c.segment, L, 0.0))
-    progress = jnp.sum((c.point - c.end) ** 2) + 2.0 * (1.0 - c.s) * L[c.segment] * after + after**2
-    return beta * jnp.sum((p_F - c.point) ** 2) + gamma * progress
+    point, end = c.point, c.end
+    if handover > 0:
+        k = jnp.minimum(c.segment + 1, waypoints.shape[0] - 2)
+        a, b = waypoints[k], waypoints[k + 1]
+        nxt = a + _segment_params(p_F, a[None], b[None])[0] * (b - a)
+        use = (c.segment + 2 < n_real) & (jnp.sum((c.point - c.end) ** 2) < handover**2)
+        point, end = jnp.where(use, nxt, point), jnp.where(use, b, end)
+    return beta * jnp.sum((p_F - point) ** 2) + gamma * jnp.sum((point - end) ** 2)
 
 
-def foot_potential_and_jacobian(p_F, J_F, waypoints, n_real, beta, gamma):
+def foot_potential_and_jacobian(p_F, J_F, waypoints, n_real, beta, gamma, handover=0.0):
     """U_F and its Jacobian J_U (n,) = ∂U_F/∂p_F · J_F, for J_F (3, n) the foot's
     translation Jacobian."""
-    U, g = jax.value_and_grad(foot_potential)(p_F, waypoints, n_real, beta, gamma)
+    U, g = jax.value_and_grad(foot_potential)(p_F, waypoints, n_real, beta, gamma, handover)
     return U, g @ J_F
 
 

@@ -87,6 +87,7 @@ class PostureParams:
     alpha: float = 10.0  # slack weight α of (7)
     beta: float = 1.0  # β of U_F
     gamma: float = 0.5  # γ of U_F
+    waypoint_handover: float = 0.02  # U_F moves on to the next guide segment this close to an interior waypoint (m; 0: the paper's)
     lift_steps: int = 60  # evaluation limits (accepted steps per stage)
     shift_steps: int = 40  # at most this many shifting steps (0: no shifting stage)
     shift_tol: float = 5e-3  # shifting ends this close to the torso target (m)
@@ -374,7 +375,8 @@ def _task(problem: Problem, call: _Call, q, kin, jac, stage, inside, eta_o):
     D_l, J_l = geometry.point_line_sq(p_F, J_F, l_con)
     # placement: U_F
     leg_path = problem.guide.feet[call.foot]
-    U, g_U = jax.value_and_grad(foot_potential)(p_F, leg_path, problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma)
+    U, g_U = jax.value_and_grad(foot_potential)(p_F, leg_path, problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma,
+                                                p.waypoint_handover)
     J_U = g_U @ J_F
 
     # shifting: the torso position → p* (a vector task: no squared-distance stall)
@@ -429,7 +431,7 @@ def _stage_potential(problem, call, q, kin, stage):
     """What a stalled step fails to lower: ‖p − p*‖² when shifting, U_F otherwise (m²)."""
     p = problem.params
     U = foot_potential(kin.feet[call.foot], problem.guide.feet[call.foot],
-                       problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma)
+                       problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma, p.waypoint_handover)
     return jnp.where(stage == SHIFT, jnp.sum(_shift_error(call, q)[0] ** 2), U)
 
 
@@ -616,7 +618,8 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
         in_contact=stance.in_contact,
         surface=jnp.where(success, stance.surface.at[foot].set(surface.astype(stance.surface.dtype)), stance.surface),
     )
-    U = foot_potential(p_F, problem.guide.feet[foot], problem.guide.n_feet_waypoints[foot], p.beta, p.gamma)
+    U = foot_potential(p_F, problem.guide.feet[foot], problem.guide.n_feet_waypoints[foot], p.beta, p.gamma,
+                       p.waypoint_handover)
     traj = jnp.where((jnp.arange(T) < s.length)[:, None], s.traj, s.q)
     return PostureResult(
         status=s.status, success=success, q=s.q, stance=new, trajectory=traj,
@@ -650,7 +653,7 @@ _POSTURE_FIELDS = {
     "tilt_max": cfg.Float(positive=True, max=3.14159), "tilt_buffer": _P, "contact_height": _P,
     "tau_max": _P, "tau_min": _P, "delta_tau": _P, "tau_eta": cfg.Float(positive=True, max=1.0),
     "task_speed": _P, "lam": cfg.Float(min=0.0), "alpha": cfg.Float(min=0.0), "beta": cfg.Float(min=0.0),
-    "gamma": cfg.Float(min=0.0), "lift_steps": _I, "shift_steps": cfg.Int(min=0), "shift_tol": _P,
+    "gamma": cfg.Float(min=0.0), "waypoint_handover": cfg.Float(min=0.0), "lift_steps": _I, "shift_steps": cfg.Int(min=0), "shift_tol": _P,
     "transition_steps": _I, "place_steps": _I,
     "max_attempts": _I, "place_tol": cfg.Float(min=0.0), "place_stall": _I,
     "trajectory_length": cfg.Int(min=2), "contact_rows": cfg.Str(choices=("linear", "squared")),
