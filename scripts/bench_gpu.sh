@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The GPU benchmarks of the docs, each under a time limit, their JSON and logs in one folder:
+#
+#   scripts/bench_gpu.sh OUT_DIR [PART ...]       # parts: qp posture plan replay (default: all)
+#   LIMIT=300 scripts/bench_gpu.sh out/gpu qp     # seconds per part (default 240)
+#
+# qp      scripts/bench_qp.py, our solver only, B up to 65,536, float64 and float32, one vmap
+#         (docs/qp.md; accuracy against the stored reference optima, no CPU solvers needed)
+# posture scripts/bench_posture.py, batches of 8 / 256 / 2,048 posture calls (docs/posture.md)
+# plan    scripts/plan_all.py, flat_ground seed 0 at horizons 1 and 2, 64 calls per batch
+#         (docs/planner_results.md)
+# replay  scripts/bench_replay.py, MuJoCo C vs mujoco-mjx at 1 / 256 / 4,096 replays
+#         (docs/validation.md)
+#
+# Runs from the source tree (PYTHONPATH=. is set); a part that fails or runs out of time is
+# reported and the next one still runs. Exit status: the number of parts that failed.
+set -u -o pipefail
+out=${1:?usage: scripts/bench_gpu.sh OUT_DIR [qp|posture|plan|replay ...]}
+shift
+parts=("$@")
+[ ${#parts[@]} -eq 0 ] && parts=(qp posture plan replay)
+limit=${LIMIT:-240}
+py=${PYTHON:-python3}
+cd "$(dirname "$0")/.." || exit 1
+for part in "${parts[@]}"; do
+    case $part in qp|posture|plan|replay) ;; *) echo "unknown part '$part' (expected qp, posture, plan or replay)" >&2; exit 2 ;; esac
+done
+export PYTHONPATH=".${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
+mkdir -p "$out"
+failed=0
+for part in "${parts[@]}"; do
+    case $part in
+        qp) cmd=(scripts/bench_qp.py --gpu --only ours --sizes 1 1024 8192 65536 --dtypes float64 float32
+                 --chunk none --ref-file benchmarks/qp_reference.json --out "$out/qp_gpu.json") ;;
+        posture) cmd=(scripts/bench_posture.py --sizes 8 256 2048 --repeats 2 --out "$out/posture_gpu.json") ;;
+        plan) cmd=(scripts/plan_all.py --scenarios flat_ground --seeds 0 --horizons 1 2 --batch-size 64
+                   --out "$out/plan_all_gpu.json") ;;
+        replay) cmd=(scripts/bench_replay.py --sizes 1 256 4096 --out "$out/replay_gpu.json") ;;
+    esac
+    echo "== $part: ${cmd[*]}"
+    timeout "$limit" "$py" "${cmd[@]}" 2>&1 | tee "$out/$part.log"
+    rc=${PIPESTATUS[0]}
+    echo "== $part: exit $rc$([ "$rc" -eq 124 ] && echo " (stopped after $limit s)")"
+    [ "$rc" -ne 0 ] && failed=$((failed + 1))
+done
+exit $failed
