@@ -427,6 +427,37 @@ def test_float32_to_stated_tolerance(family):
         assert abs(posture_cost(take(sub, i), qd, s) - refs[i][2]) <= F32_GAP * abs(refs[i][2])
 
 
+def _dot_precisions(jaxpr):
+    """The precision of every dot_general in a (closed) jaxpr, sub-jaxprs included."""
+    jaxpr = getattr(jaxpr, "jaxpr", jaxpr)
+    found = []
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "dot_general":
+            found.append(eqn.params["precision"])
+        for v in eqn.params.values():
+            for sub in v if isinstance(v, (list, tuple)) else (v,):
+                if hasattr(sub, "eqns") or hasattr(getattr(sub, "jaxpr", None), "eqns"):
+                    found += _dot_precisions(sub)
+    return found
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_every_product_runs_at_full_precision(dtype):
+    """The solver's matmuls ask for HIGHEST precision even under a caller's lower default:
+    on GPUs JAX's float32 default is TF32, which on an H100 left 10.6 % of float32 lanes
+    SOLVED instead of 87.7 % (docs/qp.md). Checked on the traced program, since the CPU
+    ignores the setting."""
+    p = random_posture_qps(np.random.default_rng(3), 4)
+    P, q, G, h, A, b, lb, ub, _ = posture_dense(take(p, 0))
+    general = [jnp.asarray(a, dtype) for a in (P, q, A, b, G, np.full_like(h, -np.inf), h, lb, ub)]
+    for solve, args in ((lambda a: qp.solve_posture_qp(**a), jnp_args(p, dtype)), (lambda a: qp.solve_qp(*a), general)):
+        with jax.default_matmul_precision("bfloat16"):
+            prec = _dot_precisions(jax.make_jaxpr(solve)(args))
+        assert len(prec) >= 5
+        highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
+        assert all(pr == highest for pr in prec), set(map(str, prec))
+
+
 def test_jaxopt_osqp_backend():
     """BoxOSQP (ADMM, default tol 1e-3) is a baseline: it reports its own status, and what
     it calls solved is feasible and near-optimal to its tolerance."""

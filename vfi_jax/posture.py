@@ -87,7 +87,7 @@ class PostureParams:
     alpha: float = 10.0  # slack weight α of (7)
     beta: float = 1.0  # β of U_F
     gamma: float = 0.5  # γ of U_F
-    waypoint_handover: float = 0.02  # U_F moves on to the next guide segment this close to an interior waypoint (m; 0: the paper's)
+    waypoint_handover: float = 0.0  # U_F moves on to the next guide segment this close to an interior waypoint (m; 0: the paper's)
     lift_steps: int = 60  # evaluation limits (accepted steps per stage)
     shift_steps: int = 40  # at most this many shifting steps (0: no shifting stage)
     shift_tol: float = 5e-3  # shifting ends this close to the torso target (m)

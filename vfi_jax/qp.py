@@ -493,6 +493,14 @@ def _box_osqp(dense, q, A, b, lo, hi, x0, tol, max_iter):
     return x, y_all[:p], jnp.maximum(z, 0), jnp.maximum(-z, 0), state.iter_num, status
 
 
+def _FULL_PRECISION():
+    """Every product of the solver at the inputs' full precision. On NVIDIA GPUs JAX's
+    default for float32 matmuls is TF32 (10-bit mantissa): measured on an H100, it left
+    10.6 % of float32 problems SOLVED at B = 1,024 against 87.7 % at full precision
+    (docs/qp.md). float64 is unaffected; on the CPU this changes nothing."""
+    return jax.default_matmul_precision("highest")
+
+
 def _options(dtype, tol, max_iter, backend, chunk):
     """Resolve the defaults of tol, max_iter and chunk (see ``solve_qp``)."""
     if chunk == "auto":
@@ -574,7 +582,8 @@ def solve_qp(
         m = l.shape[0]
         return QPResult(x, status, it, pres, dres, obj, y, zc[:m], zc[m:])
 
-    return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk)
+    with _FULL_PRECISION():
+        return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk)
 
 
 @jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk"))
@@ -650,4 +659,5 @@ def solve_posture_qp(
         cost = 2 * obj + jnp.where(ok & ~infeasible, e @ e, 0)
         return PostureQPResult(x[:n], x[n:], status, it, pres, dres, cost)
 
-    return _vectorise(one, args + (x0,), (2, 1, 0, 0, 2, 1, 1, 1, 1, 2, 1, 1), chunk)
+    with _FULL_PRECISION():
+        return _vectorise(one, args + (x0,), (2, 1, 0, 0, 2, 1, 1, 1, 1, 2, 1, 1), chunk)
