@@ -493,7 +493,7 @@ def _box_osqp(dense, q, A, b, lo, hi, x0, tol, max_iter):
     return x, y_all[:p], jnp.maximum(z, 0), jnp.maximum(-z, 0), state.iter_num, status
 
 
-def _FULL_PRECISION():
+def _full_precision():
     """Every product of the solver at the inputs' full precision. On NVIDIA GPUs JAX's
     default for float32 matmuls is TF32 (10-bit mantissa): measured on an H100, it left
     10.6 % of float32 problems SOLVED at B = 1,024 against 87.7 % at full precision
@@ -582,7 +582,7 @@ def solve_qp(
         m = l.shape[0]
         return QPResult(x, status, it, pres, dres, obj, y, zc[:m], zc[m:])
 
-    with _FULL_PRECISION():
+    with _full_precision():
         return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk)
 
 
@@ -659,5 +659,5 @@ def solve_posture_qp(
         cost = 2 * obj + jnp.where(ok & ~infeasible, e @ e, 0)
         return PostureQPResult(x[:n], x[n:], status, it, pres, dres, cost)
 
-    with _FULL_PRECISION():
+    with _full_precision():
         return _vectorise(one, args + (x0,), (2, 1, 0, 0, 2, 1, 1, 1, 1, 2, 1, 1), chunk)
