@@ -129,6 +129,8 @@ def test_waypoint_handover_is_the_next_segment_within_its_distance_only():
     assert U(end, 0.02) == U(end, 0.0)
     one = [0.29, -0.002, 0.0]  # the same point on the first segment alone (n_real = 2)
     assert U(one, 0.02, 2) == U(one, 0.0, 2)
+    grad_one = lambda h: np.asarray(jax.grad(lambda q: guide.foot_potential(q, wp, 2, 2.0, 0.5, h))(jnp.asarray(one)))
+    assert np.array_equal(grad_one(0.02), grad_one(0.0))
     g = jax.grad(lambda q: guide.foot_potential(q, wp, 3, 2.0, 0.5, 0.02))(jnp.asarray(p))
     # p_U moves with p_F along the next segment (straight-through), so the line term
     # keeps only its x part and the progress term pulls along +y
