@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
-from vfi_jax import qp
+from vfi_jax import cholesky, qp
 from vfi_jax.qp_problems import (
     posture_cost,
     posture_dense,
@@ -80,21 +80,25 @@ def perturbed(probs, rng, scale=0.01):
     return out
 
 
-def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk):
+def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", warm=True):
     args = {k: jnp.asarray(v[:B], dtype) for k, v in probs.items()}
-    first, best, r = timed(lambda: qp.solve_posture_qp(**args, chunk=chunk), reps)
+    opts = dict(chunk=chunk, linalg=linalg)
+    first, best, r = timed(lambda: qp.solve_posture_qp(**args, **opts), reps)
     qd, s = np.asarray(r.qd, np.float64), np.asarray(r.s, np.float64)
     viol, gap = accuracy({k: v[:B] for k, v in probs.items()}, qd, s, f_ref)
     its = np.asarray(r.iterations)
-    row = dict(solver=f"ours (chunk {chunk})", dtype=jnp.dtype(dtype).name, B=B, compile_s=first - best,
+    name = f"ours (chunk {chunk}{'' if linalg == 'auto' else ', ' + linalg})"
+    row = dict(solver=name, dtype=jnp.dtype(dtype).name, B=B, compile_s=first - best,
                qps=B / best, viol=viol, gap=gap, it_med=float(np.median(its)),
                it_max=int(its.max()), solved=float(np.mean(np.asarray(r.status) == 0)))
+    if not warm:
+        return row
     # warm start: from the solution of the same problem, and from the previous 'step'
     x_same = jnp.concatenate([r.qd, r.s], axis=-1)
-    r_same = qp.solve_posture_qp(**args, x0=x_same, chunk=chunk)
+    r_same = qp.solve_posture_qp(**args, x0=x_same, **opts)
     prev = {k: jnp.asarray(v[:B], dtype) for k, v in warm_probs.items()}
-    rp = qp.solve_posture_qp(**prev, chunk=chunk)
-    r_next = qp.solve_posture_qp(**args, x0=jnp.concatenate([rp.qd, rp.s], axis=-1), chunk=chunk)
+    rp = qp.solve_posture_qp(**prev, **opts)
+    r_next = qp.solve_posture_qp(**args, x0=jnp.concatenate([rp.qd, rp.s], axis=-1), **opts)
     row.update(
         warm_same_it_med=float(np.median(np.asarray(r_same.iterations))),
         warm_same_it_max=int(np.max(np.asarray(r_same.iterations))),
@@ -198,6 +202,9 @@ def main():
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--chunk", nargs="+", default=["auto"],
                     help="chunk settings of our solver to compare (int, 'none' or 'auto')")
+    ap.add_argument("--linalg", nargs="+", default=["auto"], choices=("auto",) + cholesky.METHODS,
+                    help="Newton-matrix factorisations of our solver to compare")
+    ap.add_argument("--no-warm", action="store_true", help="skip the warm-start columns")
     ap.add_argument("--n-ref", type=int, default=300, help="problems with a reference optimum")
     ap.add_argument("--n-seq", type=int, default=300, help="problems for the sequential solvers")
     ap.add_argument("--ref-file", default=None, help="JSON list of reference optima f* to read")
@@ -226,8 +233,10 @@ def main():
             for dt in a.dtypes:
                 for ch in a.chunk:
                     ch = None if ch == "none" else ch if ch == "auto" else int(ch)
-                    rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch))
-                    print(fmt(rows[-1]), flush=True)
+                    for la in a.linalg:
+                        rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch,
+                                               la, warm=not a.no_warm))
+                        print(fmt(rows[-1]), flush=True)
         if "boxosqp" in run and B <= caps.get("boxosqp", B):
             rows.append(bench_boxosqp(probs, B, max(1, a.reps // 3), f_ref))
             print(fmt(rows[-1]), flush=True)

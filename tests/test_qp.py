@@ -475,6 +475,22 @@ def test_jaxopt_osqp_backend():
         qp.solve_posture_qp(**jnp_args(p), backend="nope")
 
 
+def test_unrolled_cholesky_gives_the_same_solutions():
+    """linalg="columns" (vfi_jax.cholesky, no LAPACK calls) takes the same iterations to
+    the same optima as LAPACK, on posture QPs and on the dense path."""
+    p = random_posture_qps(np.random.default_rng(16), 16)
+    ref = qp.solve_posture_qp(**jnp_args(p), linalg="lapack")
+    r = qp.solve_posture_qp(**jnp_args(p), linalg="columns")
+    assert np.all(np.asarray(r.status) == Status.SOLVED)
+    np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-9)
+    assert np.max(np.abs(np.asarray(r.iterations) - np.asarray(ref.iterations))) <= 1
+    dense = qp.solve_qp(*map(jnp.asarray, qp_general_args(take(p, 0))), linalg="columns")
+    assert int(dense.status) == Status.SOLVED  # objective = cost − ‖e‖² (see above)
+    np.testing.assert_allclose(float(dense.objective) + p["e"][0] @ p["e"][0], float(ref.objective[0]), rtol=1e-8)
+    with pytest.raises(ValueError, match="unknown linalg 'qr'"):
+        qp.solve_posture_qp(**jnp_args(p), linalg="qr")
+
+
 @pytest.mark.timeout(180)
 def test_batched_cholesky_in_while_loop_does_not_hang():
     """jax_stack.md: batched LAPACK Cholesky inside a while_loop deadlocked on 2 cores with

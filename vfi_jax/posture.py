@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 
+from vfi_jax import cholesky
 from vfi_jax import config as cfg
 from vfi_jax import constraints as C
 from vfi_jax import dq, geometry
@@ -100,6 +101,7 @@ class PostureParams:
     blocking: tuple = (-1, 0, 1, -1, 3, 4)  # blocking foot of each leg (-1: none), §4.3
     contact_rows: str = "linear"  # "linear": (11) as a cube, (17) as a slab; "squared": as printed
     qp_backend: str = "ipm"
+    qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.cholesky; "auto": qp's default)
     support: SupportParams = field(default_factory=lambda: SupportParams(max_normal_force=1.0))
 
     @property
@@ -496,6 +498,7 @@ def _drift(problem, call, q_plus, stage, eta_o, tau):
     res = solve_posture_qp(
         J, eta_o * D, p.lam, 0.0, W, jnp.full(1, C.BIG), jnp.zeros(1),
         jnp.full(nq, -jnp.inf), jnp.full(nq, jnp.inf), a_eq, b_eq, backend=p.qp_backend,
+        linalg=p.qp_linalg,
     )
     ok = _qp_usable(res)
     return integrate_configuration(q_plus, jnp.where(ok, res.qd, 0.0), tau), ok
@@ -515,7 +518,7 @@ def _step(problem: Problem, call: _Call, s: _State) -> _State:
     lo, hi = C.velocity_bounds(s.q, *configuration_limits(robot), p.eta_d, p.b_d)
     res = solve_posture_qp(
         J_task, e_task, p.lam, p.alpha, rows.W, rows.w, rows.s_max, lo, hi, a_eq, b_eq,
-        x0=s.warm, backend=p.qp_backend,
+        x0=s.warm, backend=p.qp_backend, linalg=p.qp_linalg,
     )
     qp_ok = _qp_usable(res)
     q_plus = integrate_configuration(s.q, res.qd, s.tau)
@@ -665,7 +668,10 @@ PLANNER_SCHEMA = cfg.Record({
         "n_directions": cfg.Field(cfg.Int(min=3), None), "n_generators": cfg.Field(cfg.Int(min=3), None),
         "max_normal_force": cfg.Field(cfg.Nullable(_P), None), "box": cfg.Field(_P, None),
     }), {}),
-    "qp": cfg.Field(cfg.Record({"backend": cfg.Field(cfg.Str(choices=("ipm", "jaxopt_osqp")), None)}), {}),
+    "qp": cfg.Field(cfg.Record({
+        "backend": cfg.Field(cfg.Str(choices=("ipm", "jaxopt_osqp")), None),
+        "linalg": cfg.Field(cfg.Str(choices=("auto",) + cholesky.METHODS), None),
+    }), {}),
 })
 
 
@@ -682,9 +688,9 @@ def posture_params_from_dict(data: dict, leg_names, source="<dict>") -> PostureP
     sup = {k: v for k, v in data.get("support", {}).items() if v is not None}
     if "max_normal_force" in data.get("support", {}) and data["support"]["max_normal_force"] is None:
         sup["max_normal_force"] = float("inf")
-    backend = data.get("qp", {}).get("backend")
-    if backend is not None:
-        post["qp_backend"] = backend
+    for key in ("backend", "linalg"):
+        if data.get("qp", {}).get(key) is not None:
+            post[f"qp_{key}"] = data["qp"][key]
     params = PostureParams(**post, support=SupportParams(**sup))
     # the witness must be a valid start for the next call, whose no-sliding rows (11)
     # centre the placed foot on its projection onto π_con: so h must fit inside them

@@ -61,7 +61,7 @@ from typing import Literal
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.linalg import cho_solve
+from vfi_jax import cholesky
 
 Backend = Literal["ipm", "jaxopt_osqp"]
 
@@ -149,10 +149,11 @@ def default_tolerance(dtype) -> float:
 
 
 class _Dense:
-    """Dense P (N, N) and C (m, N); K is formed and Cholesky-factored directly."""
+    """Dense P (N, N) and C (m, N); K is formed and Cholesky-factored directly
+    (``cholesky.factor`` with ``method``)."""
 
-    def __init__(self, P, C):
-        self.P, self.C = P, C
+    def __init__(self, P, C, method: cholesky.Method = "lapack"):
+        self.P, self.C, self.method = P, C, method
 
     def Px(self, x):
         return self.P @ x
@@ -171,10 +172,10 @@ class _Dense:
         # ~1e20 (LPs near a degenerate vertex: without it the last Newton step of the
         # support-polygon LPs turned NaN — every one of 32 — with a shift of 1e-15 to 1e-12 all solve)
         K = K + jnp.diag((_REL_REG + shift) * jnp.diag(K))
-        L = jnp.linalg.cholesky(K)
+        solve_k = cholesky.factor(K, self.method)
 
         def solve(r, w):
-            dx = cho_solve((L, True), r - self.C.T @ w)
+            dx = solve_k(r - self.C.T @ w)
             return dx, self.C @ dx
 
         return solve
@@ -189,8 +190,8 @@ class _Posture:
     and each solve costs one n × n triangular pair and one product with W and Wᵀ each.
     """
 
-    def __init__(self, H, p_s, W, soft):
-        self.H, self.p_s, self.W, self.soft = H, p_s, W, soft
+    def __init__(self, H, p_s, W, soft, method: cholesky.Method = "lapack"):
+        self.H, self.p_s, self.W, self.soft, self.method = H, p_s, W, soft, method
         self.n = H.shape[0]
 
     def Px(self, x):
@@ -212,12 +213,12 @@ class _Posture:
         omega = d_c * (self.p_s + d_s) / sigma  # = d_c − (soft·d_c)²/σ without cancellation
         K = self.H + (self.W.T * omega) @ self.W + Ap.T @ Ap + jnp.diag(d_q + reg)
         K = K + jnp.diag(shift * jnp.diag(K))
-        L = jnp.linalg.cholesky(K)
+        solve_k = cholesky.factor(K, self.method)
         couple = self.soft * d_c / sigma
 
         def solve(r, w):
             r_s = r[n:] + self.soft * w
-            dq = cho_solve((L, True), r[:n] + self.W.T @ (couple * r_s - w))
+            dq = solve_k(r[:n] + self.W.T @ (couple * r_s - w))
             Wdq = self.W @ dq
             ds = r_s / sigma + couple * Wdq
             return jnp.concatenate([dq, ds]), Wdq - self.soft * ds
@@ -501,15 +502,20 @@ def _full_precision():
     return jax.default_matmul_precision("highest")
 
 
-def _options(dtype, tol, max_iter, backend, chunk):
-    """Resolve the defaults of tol, max_iter and chunk (see ``solve_qp``)."""
+def _options(dtype, tol, max_iter, backend, chunk, linalg):
+    """Resolve the defaults of tol, max_iter, chunk and linalg (see ``solve_qp``)."""
+    cpu = jax.default_backend() == "cpu"
     if chunk == "auto":
-        chunk = _CPU_CHUNK if jax.default_backend() == "cpu" else None
+        chunk = _CPU_CHUNK if cpu else None
+    if linalg == "auto":
+        linalg = "lapack"
+    elif linalg not in cholesky.METHODS:
+        raise ValueError(f"unknown linalg {linalg!r}; use 'auto' or one of {', '.join(cholesky.METHODS)}")
     if tol is None:
         tol = default_tolerance(dtype) if backend == "ipm" else 1e-3
     if max_iter is None:
         max_iter = 50 if backend == "ipm" else 4000
-    return tol, max_iter, chunk
+    return tol, max_iter, chunk, linalg
 
 
 def _vectorise(fn, args, core_ndims, chunk):
@@ -538,10 +544,10 @@ def _vectorise(fn, args, core_ndims, chunk):
     return jax.tree_util.tree_map(lambda o: o.reshape(batch + o.shape[1:]), out)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk"))
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg"))
 def solve_qp(
     P, q, A, b, C, l, u, lb, ub, x0=None, *, tol=None, max_iter=None, backend: Backend = "ipm",
-    chunk="auto",
+    chunk="auto", linalg="auto",
 ) -> QPResult:
     """Solve min ½xᵀPx + qᵀx s.t. Ax = b, l ≤ Cx ≤ u, lb ≤ x ≤ ub (see module docstring).
 
@@ -555,6 +561,8 @@ def solve_qp(
       chunk: the flattened batch is solved in vmapped chunks of this size, one after the
         other (each stops at its own slowest problem and stays in cache); None vmaps the
         whole batch at once. "auto": 16 on CPU, None on GPU (measured, docs/qp.md).
+      linalg: how the Newton matrix is factored and solved, a ``vfi_jax.cholesky`` method
+        ("lapack", "columns", "scalar") or "auto" (measured, docs/qp.md).
 
     The batch axes *B of all arguments broadcast together. The dtype is that of the
     inputs (float64 or float32). Returns a ``QPResult``.
@@ -563,7 +571,7 @@ def solve_qp(
     cast = lambda a: jnp.asarray(a, dtype)  # noqa: E731
     P, q, A, b, C, l, u, lb, ub = map(cast, (P, q, A, b, C, l, u, lb, ub))
     x0 = None if x0 is None else cast(x0)
-    tol, max_iter, chunk = _options(dtype, tol, max_iter, backend, chunk)
+    tol, max_iter, chunk, linalg = _options(dtype, tol, max_iter, backend, chunk, linalg)
 
     def one(P, q, A, b, C, l, u, lb, ub, x0):
         lo, hi = jnp.concatenate([l, lb]), jnp.concatenate([u, ub])
@@ -574,7 +582,7 @@ def solve_qp(
         n = q.shape[0]
         eye = jnp.eye(n, dtype=dtype)
         P_s, C_s = jnp.where(ok, P, eye), jnp.where(ok, C, 0)
-        kkt = _Dense(P_s, C_s)
+        kkt = _Dense(P_s, C_s, linalg)
         x, y, zc, status, it, pres, dres, obj = _solve_rows(
             kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend,
             lambda: (P_s, C_s),
@@ -586,10 +594,10 @@ def solve_qp(
         return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk"))
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg"))
 def solve_posture_qp(
     J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq, x0=None, *,
-    tol=None, max_iter=None, backend: Backend = "ipm", chunk="auto",
+    tol=None, max_iter=None, backend: Backend = "ipm", chunk="auto", linalg="auto",
 ) -> PostureQPResult:
     """Solve the posture QP (6) with costs (7), VFI rows with slacks, bounds (13), equality (12).
 
@@ -607,7 +615,7 @@ def solve_posture_qp(
       a_eq: (*B, p, n), b_eq: (*B, p): equalities, e.g. (12) as p = 1 with
         a_eq = [vec4(r), 0, …], b_eq = 0.
       x0: optional (*B, n + m) warm start [q̇; s] (e.g. the previous step's solution).
-      tol, max_iter, backend, chunk: as in ``solve_qp``. The "jaxopt_osqp" backend solves the
+      tol, max_iter, backend, chunk, linalg: as in ``solve_qp``. The "jaxopt_osqp" backend solves the
         same QP in (q̇, s) with dense matrices.
 
     Returns a ``PostureQPResult``. Units are those of the inputs (q̇ in the units of q per s).
@@ -616,7 +624,7 @@ def solve_posture_qp(
     cast = lambda a: jnp.asarray(a, dtype)  # noqa: E731
     args = tuple(map(cast, (J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq)))
     x0 = None if x0 is None else cast(x0)
-    tol, max_iter, chunk = _options(dtype, tol, max_iter, backend, chunk)
+    tol, max_iter, chunk, linalg = _options(dtype, tol, max_iter, backend, chunk, linalg)
 
     def one(J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq, x0):
         n, m = J.shape[-1], W.shape[0]
@@ -635,7 +643,7 @@ def solve_posture_qp(
         # P = blockdiag(JᵀJ + λ²I, α²I), q = (Jᵀe, 0)
         H = J_s.T @ J_s + lam_s**2 * jnp.eye(n, dtype=dtype)
         p_s = jnp.where(soft > 0, alpha_s**2, 1)
-        kkt = _Posture(H, p_s, W_s, soft)
+        kkt = _Posture(H, p_s, W_s, soft, linalg)
         q = jnp.concatenate([J_s.T @ jnp.where(ok, e, 0), jnp.zeros((m,), dtype)])
         A = jnp.concatenate([a_eq, jnp.zeros((a_eq.shape[0], m), dtype)], axis=1)
         s_lo = jnp.where(soft > 0, 0, -jnp.inf)

@@ -53,3 +53,4 @@ support:
 
 qp:
   backend: ipm            # ipm (vfi_jax.qp) or jaxopt_osqp (jaxopt BoxOSQP)
+  linalg: auto            # IPM Newton solves: auto, lapack, columns or scalar (vfi_jax.cholesky; docs/qp.md)
