@@ -12,6 +12,7 @@ per call and success rate; prints a table and writes JSON with machine, versions
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import time
@@ -20,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vfi_jax import cholesky
 from vfi_jax import machine as vm
 from vfi_jax import posture as pm
 from vfi_jax import scenes
@@ -35,8 +37,9 @@ def batch(q0, stance, B):
     return jnp.tile(q0, (B, 1)), st, feet, surf
 
 
-def run(sizes, repeats, dtype):
+def run(sizes, repeats, dtype, linalg="auto"):
     problem, q0, stance = scenes.wall_scene()
+    problem = dataclasses.replace(problem, params=dataclasses.replace(problem.params, qp_linalg=linalg))
     if dtype == "float32":
         problem, q0, stance = jax.tree.map(
             lambda a: a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a, (problem, q0, stance)
@@ -57,13 +60,13 @@ def run(sizes, repeats, dtype):
         t = float(np.median(times))
         qp = np.asarray(res.qp_solves)
         rows.append({
-            "B": B, "dtype": dtype, "compile_s": first - t, "call_s": t, "calls_per_s": B / t,
+            "B": B, "dtype": dtype, "linalg": linalg, "compile_s": first - t, "call_s": t, "calls_per_s": B / t,
             "qp_per_call": float(qp.mean()), "qp_per_s": float(qp.sum() / t),
             "success_rate": float(np.mean(np.asarray(res.success))),
             "backoffs_per_call": float(np.asarray(res.backoffs).mean()),
         })
         r = rows[-1]
-        print(f"{B:>6} {dtype:>8} {r['compile_s']:>9.1f} {t * 1e3:>10.1f} {r['calls_per_s']:>9.1f} "
+        print(f"{B:>6} {dtype:>8} {linalg:>7} {r['compile_s']:>9.1f} {t * 1e3:>10.1f} {r['calls_per_s']:>9.1f} "
               f"{r['qp_per_call']:>8.1f} {r['qp_per_s']:>10.0f} {r['success_rate']:>6.2f}", flush=True)
     return rows
 
@@ -73,14 +76,17 @@ def main():
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 8, 64, 256])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--dtype", choices=["float64", "float32"], nargs="+", default=["float64"])
+    ap.add_argument("--linalg", nargs="+", default=["auto"], choices=("auto",) + cholesky.METHODS,
+                    help="the QP solver's Newton-matrix factorisations to compare (posture qp_linalg)")
     ap.add_argument("--out", default="benchmarks/posture_cpu.json")
     args = ap.parse_args()
     info = vm.machine()
     print(json.dumps(info))
-    print(f"{'B':>6} {'dtype':>8} {'compile s':>9} {'call ms':>10} {'calls/s':>9} {'QP/call':>8} {'QP/s':>10} {'succ':>6}")
+    print(f"{'B':>6} {'dtype':>8} {'linalg':>7} {'compile s':>9} {'call ms':>10} {'calls/s':>9} {'QP/call':>8} {'QP/s':>10} {'succ':>6}")
     rows = []
     for dt in args.dtype:
-        rows += run(args.sizes, args.repeats, dt)
+        for la in args.linalg:
+            rows += run(args.sizes, args.repeats, dt, la)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as fh:
         json.dump({"machine": info, "scene": "wall_scene", "pairs": PAIRS, "results": rows}, fh, indent=2)
