@@ -51,7 +51,15 @@ def operations(methods):
     def products(K, W, omega, r, z):
         return W @ r, W.T @ z
 
-    ops = {"K = H + Wᵀ diag(ω) W": gram, "W r and Wᵀ z": products}
+    def gram_sqrt(K, W, omega, r, z):
+        V = W * jnp.sqrt(omega)[:, None]
+        return K + V.T @ V
+
+    def gram_elementwise(K, W, omega, r, z):  # no dot: one fused multiply-reduce
+        return K + jnp.sum(W[:, :, None] * (omega[:, None] * W)[:, None, :], axis=0)
+
+    ops = {"K = H + Wᵀ diag(ω) W": gram, "K = H + VᵀV, V = √ω W": gram_sqrt,
+           "K by multiply-reduce": gram_elementwise, "W r and Wᵀ z": products}
     for m in methods:
         def fac(K, W, omega, r, z, m=m):
             solve = cholesky.factor(K, m)
