@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # The GPU benchmarks of the docs, each under a time limit, their JSON and logs in one folder:
 #
-#   scripts/bench_gpu.sh OUT_DIR [PART ...]       # parts: qp posture plan replay (default: all)
+#   scripts/bench_gpu.sh OUT_DIR [PART ...]       # parts: linalg qp posture plan replay (default: all)
 #   LIMIT=300 scripts/bench_gpu.sh out/gpu qp     # seconds per part (default 240)
 #
-# qp      scripts/bench_qp.py, our solver only, B up to 65,536, float64 and float32, one vmap
+# linalg  scripts/bench_qp_linalg.py, each operation of an IPM iteration alone, B = 8,192 and
+#         65,536, every vfi_jax.cholesky method (docs/qp.md, "Where an iteration's time goes")
+# qp      scripts/bench_qp.py, our solver only, B up to 65,536, float64 and float32, one vmap,
+#         the Newton solves by LAPACK-style calls and unrolled over columns (--linalg)
 #         (docs/qp.md; accuracy against the stored reference optima, no CPU solvers needed)
 # posture scripts/bench_posture.py, batches of 8 / 256 / 2,048 posture calls (docs/posture.md)
 # plan    scripts/plan_all.py, flat_ground seed 0 at horizons 1 and 2, 64 calls per batch
@@ -18,21 +21,24 @@ set -u -o pipefail
 out=${1:?usage: scripts/bench_gpu.sh OUT_DIR [qp|posture|plan|replay ...]}
 shift
 parts=("$@")
-[ ${#parts[@]} -eq 0 ] && parts=(qp posture plan replay)
+[ ${#parts[@]} -eq 0 ] && parts=(linalg qp posture plan replay)
 limit=${LIMIT:-240}
 py=${PYTHON:-python3}
 cd "$(dirname "$0")/.." || exit 1
 for part in "${parts[@]}"; do
-    case $part in qp|posture|plan|replay) ;; *) echo "unknown part '$part' (expected qp, posture, plan or replay)" >&2; exit 2 ;; esac
+    case $part in linalg|qp|posture|plan|replay) ;; *) echo "unknown part '$part' (expected linalg, qp, posture, plan or replay)" >&2; exit 2 ;; esac
 done
 export PYTHONPATH=".${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
 mkdir -p "$out"
 failed=0
 for part in "${parts[@]}"; do
     case $part in
+        linalg) cmd=(scripts/bench_qp_linalg.py --sizes 8192 65536 --out "$out/qp_linalg_gpu.json") ;;
         qp) cmd=(scripts/bench_qp.py --gpu --only ours --sizes 1 1024 8192 65536 --dtypes float64 float32
-                 --chunk none --ref-file benchmarks/qp_reference.json --out "$out/qp_gpu.json") ;;
-        posture) cmd=(scripts/bench_posture.py --sizes 8 256 2048 --repeats 2 --out "$out/posture_gpu.json") ;;
+                 --linalg lapack columns --chunk none --ref-file benchmarks/qp_reference.json
+                 --out "$out/qp_gpu.json") ;;
+        posture) cmd=(scripts/bench_posture.py --sizes 8 256 2048 --repeats 2 --linalg lapack columns
+                      --out "$out/posture_gpu.json") ;;
         plan) cmd=(scripts/plan_all.py --scenarios flat_ground --seeds 0 --horizons 1 2 --batch-size 64
                    --out "$out/plan_all_gpu.json") ;;
         replay) cmd=(scripts/bench_replay.py --sizes 1 256 4096 --out "$out/replay_gpu.json") ;;
