@@ -11,8 +11,9 @@ very different programs (the QP solver's Newton systems, ``vfi_jax.qp``; vmap fo
 ``"scalar"``
     fully unrolled over the matrix entries (≈ n³/6 multiply-adds on scalars; under vmap each
     is one operation on the batch), so a GPU runs each problem's factorisation in one thread
-    (no library calls, no per-column kernels). Compiles slowly (≈ 20 s for n = 25 on the
-    2-core CPU); meant for n ≲ 32.
+    (no library calls, no per-column kernels). Compiles slowly (n = 25 on the 2-core CPU:
+    ≈ 25 s for a factorisation and solve alone, ≈ 110 s inside the QP solver); meant for
+    n ≲ 32.
 
 Which is fastest depends on the device and batch size; ``docs/qp.md`` has the measurements
 behind ``vfi_jax.qp``'s default. All three return the same ``solve`` up to round-off.
