@@ -29,7 +29,8 @@ equalities are regularised, δ = ε^⅝). Infeasibility is detected by certifica
 iterates (a normalised dual ray for primal infeasibility, a normalised primal ray for dual
 infeasibility), checked only while the matching residual is not converging. On CPU the
 batch is solved in vmapped chunks of 16 (``chunk``), each stopping at its own slowest
-problem.
+problem. The Newton matrix is factored by ``vfi_jax.cholesky`` (``linalg``: LAPACK-style
+calls by default, or unrolled code; docs/qp.md has the measurements).
 
 Failure is data: nothing raises inside jit. Non-finite input (NaN anywhere, ±inf outside
 the bound vectors, a lower bound of +inf or an upper bound of −inf) gives
@@ -61,6 +62,7 @@ from typing import Literal
 
 import jax
 import jax.numpy as jnp
+
 from vfi_jax import cholesky
 
 Backend = Literal["ipm", "jaxopt_osqp"]
@@ -504,9 +506,8 @@ def _full_precision():
 
 def _options(dtype, tol, max_iter, backend, chunk, linalg):
     """Resolve the defaults of tol, max_iter, chunk and linalg (see ``solve_qp``)."""
-    cpu = jax.default_backend() == "cpu"
     if chunk == "auto":
-        chunk = _CPU_CHUNK if cpu else None
+        chunk = _CPU_CHUNK if jax.default_backend() == "cpu" else None
     if linalg == "auto":
         linalg = "lapack"
     elif linalg not in cholesky.METHODS:
