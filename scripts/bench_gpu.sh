@@ -7,9 +7,10 @@
 # linalg  scripts/bench_qp_linalg.py, each operation of an IPM iteration alone, B = 8,192 and
 #         65,536, every vfi_jax.cholesky method (docs/qp.md, "Where an iteration's time goes")
 # qp      scripts/bench_qp.py, our solver only, B up to 65,536, float64 and float32, one vmap,
-#         the Newton solves by LAPACK-style calls and unrolled over columns (--linalg)
+#         with and without the compaction of unfinished lanes (--compact)
 #         (docs/qp.md; accuracy against the stored reference optima, no CPU solvers needed)
-# posture scripts/bench_posture.py, batches of 8 / 256 / 2,048 posture calls (docs/posture.md)
+# posture scripts/bench_posture.py, batches of 8 / 256 / 2,048 posture calls, with and
+#         without compaction (docs/posture.md)
 # plan    scripts/plan_all.py, flat_ground seed 0 at horizons 1 and 2, 64 calls per batch
 #         (docs/planner_results.md)
 # replay  scripts/bench_replay.py, MuJoCo C vs mujoco-mjx at 1 / 256 / 4,096 replays
@@ -35,9 +36,9 @@ for part in "${parts[@]}"; do
     case $part in
         linalg) cmd=(scripts/bench_qp_linalg.py --sizes 8192 65536 --out "$out/qp_linalg_gpu.json") ;;
         qp) cmd=(scripts/bench_qp.py --gpu --only ours --sizes 1 1024 8192 65536 --dtypes float64 float32
-                 --linalg lapack columns --chunk none --ref-file benchmarks/qp_reference.json
+                 --compact on off --no-warm --chunk none --ref-file benchmarks/qp_reference.json
                  --out "$out/qp_gpu.json") ;;
-        posture) cmd=(scripts/bench_posture.py --sizes 8 256 2048 --repeats 2 --linalg lapack columns
+        posture) cmd=(scripts/bench_posture.py --sizes 8 256 2048 --repeats 2 --compact on off
                       --out "$out/posture_gpu.json") ;;
         plan) cmd=(scripts/plan_all.py --scenarios flat_ground --seeds 0 --horizons 1 2 --batch-size 64
                    --out "$out/plan_all_gpu.json") ;;

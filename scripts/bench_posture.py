@@ -37,9 +37,10 @@ def batch(q0, stance, B):
     return jnp.tile(q0, (B, 1)), st, feet, surf
 
 
-def run(sizes, repeats, dtype, linalg="auto"):
+def run(sizes, repeats, dtype, linalg="auto", compact=True):
     problem, q0, stance = scenes.wall_scene()
-    problem = dataclasses.replace(problem, params=dataclasses.replace(problem.params, qp_linalg=linalg))
+    problem = dataclasses.replace(problem, params=dataclasses.replace(problem.params, qp_linalg=linalg,
+                                                                      qp_compact=compact))
     if dtype == "float32":
         problem, q0, stance = jax.tree.map(
             lambda a: a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a, (problem, q0, stance)
@@ -60,13 +61,13 @@ def run(sizes, repeats, dtype, linalg="auto"):
         t = float(np.median(times))
         qp = np.asarray(res.qp_solves)
         rows.append({
-            "B": B, "dtype": dtype, "linalg": linalg, "compile_s": first - t, "call_s": t, "calls_per_s": B / t,
+            "B": B, "dtype": dtype, "linalg": linalg, "compact": compact, "compile_s": first - t, "call_s": t, "calls_per_s": B / t,
             "qp_per_call": float(qp.mean()), "qp_per_s": float(qp.sum() / t),
             "success_rate": float(np.mean(np.asarray(res.success))),
             "backoffs_per_call": float(np.asarray(res.backoffs).mean()),
         })
         r = rows[-1]
-        print(f"{B:>6} {dtype:>8} {linalg:>7} {r['compile_s']:>9.1f} {t * 1e3:>10.1f} {r['calls_per_s']:>9.1f} "
+        print(f"{B:>6} {dtype:>8} {linalg:>7} {'on' if compact else 'off':>7} {r['compile_s']:>9.1f} {t * 1e3:>10.1f} {r['calls_per_s']:>9.1f} "
               f"{r['qp_per_call']:>8.1f} {r['qp_per_s']:>10.0f} {r['success_rate']:>6.2f}", flush=True)
     return rows
 
@@ -78,15 +79,18 @@ def main():
     ap.add_argument("--dtype", choices=["float64", "float32"], nargs="+", default=["float64"])
     ap.add_argument("--linalg", nargs="+", default=["auto"], choices=("auto",) + cholesky.METHODS,
                     help="the QP solver's Newton-matrix factorisations to compare (posture qp_linalg)")
+    ap.add_argument("--compact", nargs="+", default=["on"], choices=("on", "off"),
+                    help="compaction of unfinished calls and QP solves to compare (posture qp_compact)")
     ap.add_argument("--out", default="benchmarks/posture_cpu.json")
     args = ap.parse_args()
     info = vm.machine()
     print(json.dumps(info))
-    print(f"{'B':>6} {'dtype':>8} {'linalg':>7} {'compile s':>9} {'call ms':>10} {'calls/s':>9} {'QP/call':>8} {'QP/s':>10} {'succ':>6}")
+    print(f"{'B':>6} {'dtype':>8} {'linalg':>7} {'compact':>7} {'compile s':>9} {'call ms':>10} {'calls/s':>9} {'QP/call':>8} {'QP/s':>10} {'succ':>6}")
     rows = []
     for dt in args.dtype:
         for la in args.linalg:
-            rows += run(args.sizes, args.repeats, dt, la)
+            for co in args.compact:
+                rows += run(args.sizes, args.repeats, dt, la, co == "on")
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as fh:
         json.dump({"machine": info, "scene": "wall_scene", "pairs": PAIRS, "results": rows}, fh, indent=2)

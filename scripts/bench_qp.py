@@ -80,14 +80,14 @@ def perturbed(probs, rng, scale=0.01):
     return out
 
 
-def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", warm=True):
+def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", warm=True, compact=True):
     args = {k: jnp.asarray(v[:B], dtype) for k, v in probs.items()}
-    opts = dict(chunk=chunk, linalg=linalg)
+    opts = dict(chunk=chunk, linalg=linalg, compact=compact)
     first, best, r = timed(lambda: qp.solve_posture_qp(**args, **opts), reps)
     qd, s = np.asarray(r.qd, np.float64), np.asarray(r.s, np.float64)
     viol, gap = accuracy({k: v[:B] for k, v in probs.items()}, qd, s, f_ref)
     its = np.asarray(r.iterations)
-    name = f"ours (chunk {chunk}{'' if linalg == 'auto' else ', ' + linalg})"
+    name = f"ours (chunk {chunk}{'' if linalg == 'auto' else ', ' + linalg}{'' if compact else ', no compaction'})"
     row = dict(solver=name, dtype=jnp.dtype(dtype).name, B=B, compile_s=first - best,
                qps=B / best, viol=viol, gap=gap, it_med=float(np.median(its)),
                it_max=int(its.max()), solved=float(np.mean(np.asarray(r.status) == 0)))
@@ -204,6 +204,8 @@ def main():
                     help="chunk settings of our solver to compare (int, 'none' or 'auto')")
     ap.add_argument("--linalg", nargs="+", default=["auto"], choices=("auto",) + cholesky.METHODS,
                     help="Newton-matrix factorisations of our solver to compare")
+    ap.add_argument("--compact", nargs="+", default=["on"], choices=("on", "off"),
+                    help="compaction of unfinished lanes (solve_qp's compact) to compare")
     ap.add_argument("--no-warm", action="store_true", help="skip the warm-start columns")
     ap.add_argument("--n-ref", type=int, default=300, help="problems with a reference optimum")
     ap.add_argument("--n-seq", type=int, default=300, help="problems for the sequential solvers")
@@ -234,9 +236,10 @@ def main():
                 for ch in a.chunk:
                     ch = None if ch == "none" else ch if ch == "auto" else int(ch)
                     for la in a.linalg:
-                        rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch,
-                                               la, warm=not a.no_warm))
-                        print(fmt(rows[-1]), flush=True)
+                        for co in a.compact:
+                            rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch,
+                                                   la, warm=not a.no_warm, compact=co == "on"))
+                            print(fmt(rows[-1]), flush=True)
         if "boxosqp" in run and B <= caps.get("boxosqp", B):
             rows.append(bench_boxosqp(probs, B, max(1, a.reps // 3), f_ref))
             print(fmt(rows[-1]), flush=True)

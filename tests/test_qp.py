@@ -7,6 +7,9 @@ constraint violation ≤ 1e-8 and relative objective gap ≤ 1e-7.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+
 import numpy as np
 import jax
 import jax.numpy as jnp
@@ -206,13 +209,13 @@ def test_a_non_finite_newton_step_is_retried_with_a_diagonal_shift():
     assert posture_violation(take(p, 10), np.asarray(r.qd[10]), np.asarray(r.s[10])) <= VIOL
 
 
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["P", "C"], meta_fields=["method", "threshold"])
+@dataclasses.dataclass(frozen=True)
 class _FailingUntilShifted(qp._Dense):
     """A dense Newton matrix whose solves return NaN while the dynamic shift is below
     ``threshold`` (a stand-in for a Cholesky that breaks down)."""
 
-    def __init__(self, P, C, threshold):
-        super().__init__(P, C)
-        self.threshold = threshold
+    threshold: float = 0.0
 
     def factor(self, d_c, d_x, reg, Ap, shift=0.0):
         solve = super().factor(d_c, d_x, reg, Ap, shift)
@@ -239,7 +242,7 @@ def test_non_finite_steps_are_retried_with_growing_shifts_up_to_sqrt_eps(dtype, 
     args = [jnp.asarray(a, dtype) for a in (q, np.zeros((0, n)), np.zeros(0), lo, hi)]
     clean = qp._ipm(qp._Dense(jnp.asarray(P, dtype), jnp.asarray(C, dtype)), *args,
                     jnp.zeros(n, dtype), 1e-9 if dtype == jnp.float64 else 1e-4, 50, 0.0)
-    kkt = _FailingUntilShifted(jnp.asarray(P, dtype), jnp.asarray(C, dtype), threshold)
+    kkt = _FailingUntilShifted(jnp.asarray(P, dtype), jnp.asarray(C, dtype), threshold=threshold)
     x, _, _, _, it, st = qp._ipm(kkt, *args, jnp.zeros(n, dtype), 1e-9 if dtype == jnp.float64 else 1e-4, 50, 0.0)
     assert int(st) == status and bool(jnp.all(jnp.isfinite(x)))
     if status == Status.SOLVED:  # each finite step lowers the shift again, so failures recur
@@ -385,6 +388,36 @@ def test_leading_batch_axes_and_chunking():
     r_flat = qp.solve_posture_qp(**jnp_args(p), chunk=None)
     assert r_grid.qd.shape == (5, 8, 25) and r_grid.status.shape == (5, 8)
     np.testing.assert_allclose(np.asarray(r_grid.qd).reshape(40, 25), r_flat.qd, atol=1e-10)
+
+
+@pytest.mark.parametrize("chunk", [None, 16])
+def test_compaction_gives_the_same_results(chunk):
+    """Compacting the unfinished lanes (compact=True, vfi_jax.batching) changes which
+    lanes share a batch, not what each lane computes: the same statuses and iterations,
+    solutions to round-off — on posture QPs (warm and cold), on the dense path, and on an
+    infeasible lane among solvable ones."""
+    p = random_posture_qps(np.random.default_rng(17), 200)
+    p["w"][3] = -1e3  # lane 3: W q̇ ≤ −1000 + s with s ≤ s_max: primal infeasible
+    p["s_max"][3] = 1.0
+    args = jnp_args(p)
+    on = qp.solve_posture_qp(**args, chunk=chunk)
+    off = qp.solve_posture_qp(**args, chunk=chunk, compact=False)
+    its = np.asarray(off.iterations)
+    assert its.max() >= np.median(its) + 8  # the lanes spread out, so compaction has work to do
+    assert int(on.status[3]) == Status.PRIMAL_INFEASIBLE
+    np.testing.assert_array_equal(on.status, off.status)
+    np.testing.assert_array_equal(on.iterations, off.iterations)
+    np.testing.assert_allclose(on.qd, off.qd, atol=1e-12)
+    np.testing.assert_allclose(on.objective, off.objective, rtol=1e-12)
+    x0 = jnp.concatenate([on.qd, on.s], axis=-1)
+    warm_on = qp.solve_posture_qp(**args, x0=x0, chunk=chunk)
+    warm_off = qp.solve_posture_qp(**args, x0=x0, chunk=chunk, compact=False)
+    np.testing.assert_array_equal(warm_on.iterations, warm_off.iterations)
+    np.testing.assert_allclose(warm_on.qd, warm_off.qd, atol=1e-12)
+    dense = [jnp.asarray(np.stack(a)) for a in zip(*(qp_general_args(take(p, i)) for i in range(32)))]
+    d_on, d_off = qp.solve_qp(*dense, chunk=chunk), qp.solve_qp(*dense, chunk=chunk, compact=False)
+    np.testing.assert_array_equal(d_on.iterations, d_off.iterations)
+    np.testing.assert_allclose(d_on.x, d_off.x, atol=1e-12)
 
 
 def test_warm_start_gives_the_same_solution(family):

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 
-from vfi_jax import cholesky
+from vfi_jax import batching, cholesky
 from vfi_jax import config as cfg
 from vfi_jax import constraints as C
 from vfi_jax import dq, geometry
@@ -102,6 +102,7 @@ class PostureParams:
     contact_rows: str = "linear"  # "linear": (11) as a cube, (17) as a slab; "squared": as printed
     qp_backend: str = "ipm"
     qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.cholesky; "auto": qp's default)
+    qp_compact: bool = True  # vmapped batches compact their unfinished calls and QP solves (vfi_jax.batching)
     support: SupportParams = field(default_factory=lambda: SupportParams(max_normal_force=1.0))
 
     @property
@@ -498,7 +499,7 @@ def _drift(problem, call, q_plus, stage, eta_o, tau):
     res = solve_posture_qp(
         J, eta_o * D, p.lam, 0.0, W, jnp.full(1, C.BIG), jnp.zeros(1),
         jnp.full(nq, -jnp.inf), jnp.full(nq, jnp.inf), a_eq, b_eq, backend=p.qp_backend,
-        linalg=p.qp_linalg,
+        linalg=p.qp_linalg, compact=p.qp_compact,
     )
     ok = _qp_usable(res)
     return integrate_configuration(q_plus, jnp.where(ok, res.qd, 0.0), tau), ok
@@ -518,7 +519,7 @@ def _step(problem: Problem, call: _Call, s: _State) -> _State:
     lo, hi = C.velocity_bounds(s.q, *configuration_limits(robot), p.eta_d, p.b_d)
     res = solve_posture_qp(
         J_task, e_task, p.lam, p.alpha, rows.W, rows.w, rows.s_max, lo, hi, a_eq, b_eq,
-        x0=s.warm, backend=p.qp_backend, linalg=p.qp_linalg,
+        x0=s.warm, backend=p.qp_backend, linalg=p.qp_linalg, compact=p.qp_compact,
     )
     qp_ok = _qp_usable(res)
     q_plus = integrate_configuration(s.q, res.qd, s.tau)
@@ -606,9 +607,13 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
         backoffs=jnp.asarray(0, jnp.int32), U_prev=jnp.asarray(jnp.inf, q0.dtype),
         stall=jnp.asarray(0, jnp.int32), warm=jnp.zeros(nq + n_rows, q0.dtype),
     )
-    s = jax.lax.while_loop(
-        lambda s: s.status == PostureStatus.RUNNING, lambda s: _step(problem, call, s), s0
-    )
+    # vmapped (``expand``), the calls that are still running are gathered into smaller
+    # batches as the others finish (``qp_compact``; vfi_jax.batching, docs/posture.md)
+    running = lambda ops, s: s.status == PostureStatus.RUNNING  # noqa: E731
+    if p.qp_compact:
+        s = batching.while_loop(running, lambda ops, s: _step(*ops, s), (problem, call), s0)
+    else:
+        s = jax.lax.while_loop(lambda s: running(None, s), lambda s: _step(problem, call, s), s0)
     success = s.status == PostureStatus.SUCCESS
     # the new stance: the FOI's contact projected onto the contact plane
     p_F = s.kin.feet[foot]
@@ -671,6 +676,7 @@ PLANNER_SCHEMA = cfg.Record({
     "qp": cfg.Field(cfg.Record({
         "backend": cfg.Field(cfg.Str(choices=("ipm", "jaxopt_osqp")), None),
         "linalg": cfg.Field(cfg.Str(choices=("auto",) + cholesky.METHODS), None),
+        "compact": cfg.Field(cfg.Bool(), None),
     }), {}),
 })
 
@@ -688,7 +694,7 @@ def posture_params_from_dict(data: dict, leg_names, source="<dict>") -> PostureP
     sup = {k: v for k, v in data.get("support", {}).items() if v is not None}
     if "max_normal_force" in data.get("support", {}) and data["support"]["max_normal_force"] is None:
         sup["max_normal_force"] = float("inf")
-    for key in ("backend", "linalg"):
+    for key in ("backend", "linalg", "compact"):
         if data.get("qp", {}).get(key) is not None:
             post[f"qp_{key}"] = data["qp"][key]
     params = PostureParams(**post, support=SupportParams(**sup))

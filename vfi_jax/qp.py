@@ -28,9 +28,11 @@ Cholesky of the reduced Newton matrix ``P + Gᵀ (Z/T) G + AᵀA/δ`` per iterat
 equalities are regularised, δ = ε^⅝). Infeasibility is detected by certificates on the
 iterates (a normalised dual ray for primal infeasibility, a normalised primal ray for dual
 infeasibility), checked only while the matching residual is not converging. On CPU the
-batch is solved in vmapped chunks of 16 (``chunk``), each stopping at its own slowest
-problem. The Newton matrix is factored by ``vfi_jax.cholesky`` (``linalg``: LAPACK-style
-calls by default, or unrolled code; docs/qp.md has the measurements).
+batch is solved in vmapped chunks of 16 (``chunk``); in any vmapped batch (batch axes,
+chunks, a caller's vmap) the unfinished problems are gathered into smaller batches as the
+others finish (``compact``, ``vfi_jax.batching``). The Newton matrix is factored by
+``vfi_jax.cholesky`` (``linalg``: LAPACK-style calls by default, or unrolled code;
+docs/qp.md has the measurements).
 
 Failure is data: nothing raises inside jit. Non-finite input (NaN anywhere, ±inf outside
 the bound vectors, a lower bound of +inf or an upper bound of −inf) gives
@@ -57,13 +59,14 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 from typing import Literal
 
 import jax
 import jax.numpy as jnp
 
-from vfi_jax import cholesky
+from vfi_jax import batching, cholesky
 
 Backend = Literal["ipm", "jaxopt_osqp"]
 
@@ -150,12 +153,15 @@ def default_tolerance(dtype) -> float:
 # ----------------------------------------------------------------------------------
 
 
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["P", "C"], meta_fields=["method"])
+@dataclasses.dataclass(frozen=True)
 class _Dense:
     """Dense P (N, N) and C (m, N); K is formed and Cholesky-factored directly
     (``cholesky.factor`` with ``method``)."""
 
-    def __init__(self, P, C, method: cholesky.Method = "lapack"):
-        self.P, self.C, self.method = P, C, method
+    P: jax.Array
+    C: jax.Array
+    method: cholesky.Method = "lapack"
 
     def Px(self, x):
         return self.P @ x
@@ -183,6 +189,9 @@ class _Dense:
         return solve
 
 
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["H", "p_s", "W", "soft"],
+                   meta_fields=["method"])
+@dataclasses.dataclass(frozen=True)
 class _Posture:
     """x = (q̇ (n), s (m)); P = blockdiag(H, diag(p_s)); C = [W, −diag(soft)].
 
@@ -192,9 +201,15 @@ class _Posture:
     and each solve costs one n × n triangular pair and one product with W and Wᵀ each.
     """
 
-    def __init__(self, H, p_s, W, soft, method: cholesky.Method = "lapack"):
-        self.H, self.p_s, self.W, self.soft, self.method = H, p_s, W, soft, method
-        self.n = H.shape[0]
+    H: jax.Array
+    p_s: jax.Array
+    W: jax.Array
+    soft: jax.Array
+    method: cholesky.Method = "lapack"
+
+    @property
+    def n(self):
+        return self.H.shape[-1]
 
     def Px(self, x):
         return jnp.concatenate([self.H @ x[: self.n], self.p_s * x[self.n :]])
@@ -233,45 +248,50 @@ class _Posture:
 # ----------------------------------------------------------------------------------
 
 
-def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
+class _IPM:
     """Mehrotra predictor-corrector on rows g(x) = [Cx; x] with lo ≤ g ≤ hi, A x = b.
 
     kkt: a Newton-matrix structure (``_Dense`` or ``_Posture``) for one problem in R^N.
     lo/hi (m + N,) with ±inf marking absent sides; obj0 a constant added to the objective
-    for the relative complementarity test. Returns (x, y, z_u, z_l, iterations, status).
+    for the relative complementarity test.
 
     Each side of each row has a slack and a multiplier: g + t_u = hi, g − t_l = lo,
     t, z > 0 (absent sides are masked: t = 1, z = 0). The equalities are regularised,
     [K Aᵀ; A −δI], so dy = (A dx − r)/δ and a single n × n Cholesky of K + AᵀA/δ solves
     the Newton system (an inexact Newton step: the residuals are exact, so the iterates
     still converge to the solution of the unregularised problem).
+
+    The iteration state is a carry (state, res, it, done, shift): the iterate
+    (x, y, z_u, z_l, t_u, t_l), its residuals and status, the iterations taken, whether
+    the status is final, and the dynamic diagonal shift.
     """
-    dtype = q.dtype
-    N = q.shape[0]
-    m = lo.shape[0] - N
-    eps = jnp.finfo(dtype).eps
-    reg = eps**0.75  # primal regularisation of K
-    delta = eps**0.625  # equality regularisation δ (1e-10 in float64)
-    # retries of a non-finite step (below): float64 only — in float32 they turned 13–15 %
-    # NUMERICAL_ERROR lanes into 8–11 % MAX_ITER ones that ran all iterations (measured)
-    max_shift = _MAX_SHIFT_SQRT_EPS * float(eps) ** 0.5 if dtype == jnp.float64 else 0.0
-    up, dn = jnp.isfinite(hi), jnp.isfinite(lo)
-    hi0, lo0 = jnp.where(up, hi, 0), jnp.where(dn, lo, 0)
-    n_act = jnp.maximum(jnp.sum(up) + jnp.sum(dn), 1)
-    inf_norm = lambda v: jnp.max(jnp.abs(v), initial=0.0)  # noqa: E731
-    tol_inf = min(1e3 * tol, 1e-3)  # certificate tolerance (rays are normalised by ∞-norm)
-    q_scale = jnp.maximum(eps, inf_norm(q))  # scales floored at eps, not 1: tiny problems stay accurate
 
-    def g(x):
-        return jnp.concatenate([kkt.Cx(x), x])
+    def __init__(self, kkt, q, A, b, lo, hi, obj0, tol, max_iter):
+        self.kkt, self.q, self.A, self.b, self.obj0 = kkt, q, A, b, obj0
+        self.tol, self.max_iter = tol, max_iter
+        dtype = self.dtype = q.dtype
+        self.m = lo.shape[0] - q.shape[0]
+        eps = self.eps = jnp.finfo(dtype).eps
+        self.reg = eps**0.75  # primal regularisation of K
+        self.delta = eps**0.625  # equality regularisation δ (1e-10 in float64)
+        # retries of a non-finite step (``step``): float64 only — in float32 they turned
+        # 13–15 % NUMERICAL_ERROR lanes into 8–11 % MAX_ITER ones that ran all iterations
+        self.max_shift = _MAX_SHIFT_SQRT_EPS * float(eps) ** 0.5 if dtype == jnp.float64 else 0.0
+        self.up, self.dn = jnp.isfinite(hi), jnp.isfinite(lo)
+        self.hi0, self.lo0 = jnp.where(self.up, hi, 0), jnp.where(self.dn, lo, 0)
+        self.n_act = jnp.maximum(jnp.sum(self.up) + jnp.sum(self.dn), 1)
+        self.tol_inf = min(1e3 * tol, 1e-3)  # certificate tolerance (rays are normalised by ∞-norm)
+        # scales floored at eps, not 1: tiny problems stay accurate
+        self.q_scale = jnp.maximum(eps, _inf_norm(q))
 
-    def gT(v):
-        return kkt.CTz(v[:m]) + v[m:]
+    def g(self, x):
+        return jnp.concatenate([self.kkt.Cx(x), x])
 
-    def factor(d, shift=0.0):
-        # [K Aᵀ; A −δI] [dx; dy] = [r1 − Gᵀw; r2] by (K + AᵀA/δ) dx = r1 − Gᵀw + Aᵀr2/δ and
-        # dy = (A dx − r2)/δ; solve returns (dx, dy, G-rows of dx)
-        solve_k = kkt.factor(d[:m], d[m:], reg, A / jnp.sqrt(delta), shift)
+    def factor(self, d, shift=0.0):
+        """[K Aᵀ; A −δI] [dx; dy] = [r1 − Gᵀw; r2] by (K + AᵀA/δ) dx = r1 − Gᵀw + Aᵀr2/δ and
+        dy = (A dx − r2)/δ; returns solve(r1, w, r2) = (dx, dy, G-rows of dx)."""
+        m, A, delta = self.m, self.A, self.delta
+        solve_k = self.kkt.factor(d[:m], d[m:], self.reg, A / jnp.sqrt(delta), shift)
 
         def solve(r1, w, r2):
             dx, Cdx = solve_k(r1 - w[m:] + A.T @ r2 / delta, w[:m])
@@ -279,10 +299,12 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
 
         return solve
 
-    def residuals(state):
+    def residuals(self, state):
         """Residuals and convergence / infeasibility tests of an iterate (a dict)."""
+        kkt, q, A, b, m, tol, tol_inf = self.kkt, self.q, self.A, self.b, self.m, self.tol, self.tol_inf
+        up, dn, hi0, lo0 = self.up, self.dn, self.hi0, self.lo0
         x, y, zu, zl, tu, tl = state
-        gx, Px = g(x), kkt.Px(x)
+        gx, Px = self.g(x), kkt.Px(x)
         zc = zu - zl
         ATy, CTz = A.T @ y, kkt.CTz(zc[:m])
         ray = ATy + CTz + zc[m:]  # Aᵀy + Gᵀz
@@ -291,31 +313,31 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
         r_e = Ax - b
         r_u = jnp.where(up, gx + tu - hi0, 0)
         r_l = jnp.where(dn, gx - tl - lo0, 0)
-        pres = jnp.maximum(inf_norm(r_e), jnp.maximum(inf_norm(r_u), inf_norm(r_l)))
-        dres = inf_norm(r_d)
+        pres = jnp.maximum(_inf_norm(r_e), jnp.maximum(_inf_norm(r_u), _inf_norm(r_l)))
+        dres = _inf_norm(r_d)
         gap = jnp.sum(tu * zu) + jnp.sum(tl * zl)
-        obj = 0.5 * x @ Px + q @ x + obj0
+        obj = 0.5 * x @ Px + q @ x + self.obj0
         # dual residual relative to the size of its terms (as OSQP does)
         d_scale = jnp.maximum(
-            jnp.maximum(q_scale, inf_norm(Px)),
-            jnp.maximum(inf_norm(ATy), jnp.maximum(inf_norm(CTz), inf_norm(zc[m:]))),
+            jnp.maximum(self.q_scale, _inf_norm(Px)),
+            jnp.maximum(_inf_norm(ATy), jnp.maximum(_inf_norm(CTz), _inf_norm(zc[m:]))),
         )
         d_ok = dres <= tol * d_scale
-        converged = (pres <= tol) & d_ok & (gap <= tol * jnp.maximum(eps, jnp.abs(obj)))
+        converged = (pres <= tol) & d_ok & (gap <= tol * jnp.maximum(self.eps, jnp.abs(obj)))
         # primal infeasibility: a dual ray, Aᵀy + Gᵀz ≈ 0, z ≥ 0, bᵀy + hᵀz < 0
-        z_norm = jnp.maximum(inf_norm(y), jnp.maximum(jnp.max(zu), jnp.max(zl)))
+        z_norm = jnp.maximum(_inf_norm(y), jnp.maximum(jnp.max(zu), jnp.max(zl)))
         support = b @ y + hi0 @ zu - lo0 @ zl
-        p_inf = (pres > tol) & (inf_norm(ray) <= tol_inf * z_norm) & (support < -tol_inf * z_norm)
+        p_inf = (pres > tol) & (_inf_norm(ray) <= tol_inf * z_norm) & (support < -tol_inf * z_norm)
         # dual infeasibility: a primal ray, Px ≈ 0, Ax ≈ 0, Gx ≤ 0 on the finite sides, qᵀx < 0
-        x_norm = inf_norm(x)
+        x_norm = _inf_norm(x)
         rise = jnp.maximum(
             jnp.max(jnp.where(up, gx, -jnp.inf), initial=-jnp.inf),
             jnp.max(jnp.where(dn, -gx, -jnp.inf), initial=-jnp.inf),
         )
         d_inf = (
             ~d_ok
-            & (inf_norm(Px) <= tol_inf * x_norm)
-            & (inf_norm(Ax) <= tol_inf * x_norm)
+            & (_inf_norm(Px) <= tol_inf * x_norm)
+            & (_inf_norm(Ax) <= tol_inf * x_norm)
             & (rise <= tol_inf * x_norm)
             & (q @ x < -tol_inf * x_norm)
         )
@@ -326,12 +348,9 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
         ).astype(jnp.int32)
         return dict(r_d=r_d, r_e=r_e, r_u=r_u, r_l=r_l, gap=gap, status=status)
 
-    def max_step(v, dv, mask):
-        ratio = jnp.where(mask & (dv < 0), -v / jnp.where(dv < 0, dv, -1), jnp.inf)
-        return jnp.min(ratio, initial=jnp.inf)
-
-    def newton(state, res, solve, rc_u, rc_l):
+    def newton(self, state, res, solve, rc_u, rc_l):
         """Newton step for residuals res and complementarity targets rc (Z dt + T dz = rc)."""
+        up, dn = self.up, self.dn
         x, y, zu, zl, tu, tl = state
         r_d, r_e, r_u, r_l = res["r_d"], res["r_e"], res["r_u"], res["r_l"]
         w = jnp.where(up, (rc_u + zu * r_u) / tu, 0) - jnp.where(dn, (rc_l - zl * r_l) / tl, 0)
@@ -341,31 +360,56 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
         dzu = jnp.where(up, (rc_u - zu * dtu) / tu, 0)
         dzl = jnp.where(dn, (rc_l - zl * dtl) / tl, 0)
         alpha = jnp.minimum(
-            jnp.minimum(max_step(tu, dtu, up), max_step(tl, dtl, dn)),
-            jnp.minimum(max_step(zu, dzu, up), max_step(zl, dzl, dn)),
+            jnp.minimum(_max_step(tu, dtu, up), _max_step(tl, dtl, dn)),
+            jnp.minimum(_max_step(zu, dzu, up), _max_step(zl, dzl, dn)),
         )
         return (dx, dy, dzu, dzl, dtu, dtl), alpha
 
-    def body(carry):
+    def start(self, x0):
+        """The first carry: x minimises ½xᵀ(P + GᵀG)x + qᵀx on Ax = b (x0 None: cold) or is
+        x0 (warm); slacks at least θ, multipliers θ²/t."""
+        up, dn, dtype = self.up, self.dn, self.dtype
+        if x0 is None:
+            x, _, _ = self.factor(up.astype(dtype) + dn.astype(dtype))(-self.q, jnp.zeros(up.shape, dtype), self.b)
+            theta = _THETA_COLD
+        else:
+            x = x0
+            theta = _THETA_WARM
+        gx = self.g(x)
+        tu = jnp.where(up, jnp.maximum(self.hi0 - gx, theta), 1)
+        tl = jnp.where(dn, jnp.maximum(gx - self.lo0, theta), 1)
+        zu = jnp.where(up, theta**2 / tu, 0)
+        zl = jnp.where(dn, theta**2 / tl, 0)
+        state = (x, jnp.zeros(self.b.shape, dtype), zu, zl, tu, tl)
+        res = self.residuals(state)
+        return state, res, jnp.int32(0), res["status"] != Status.MAX_ITER, jnp.zeros((), dtype)
+
+    def active(self, carry):
+        _, _, it, done, _ = carry
+        return (~done) & (it < self.max_iter)
+
+    def step(self, carry):
+        """One iteration (of an ``active`` carry)."""
         state, res, it, _, shift = carry
+        up, dn, eps = self.up, self.dn, self.eps
         x, y, zu, zl, tu, tl = state
-        solve = factor(jnp.where(up, zu / tu, 0) + jnp.where(dn, zl / tl, 0), shift)
-        mu = res["gap"] / n_act
+        solve = self.factor(jnp.where(up, zu / tu, 0) + jnp.where(dn, zl / tl, 0), shift)
+        mu = res["gap"] / self.n_act
         # predictor (affine scaling), then Mehrotra's centring σ = (μ_aff / μ)³
-        (_, _, dzu, dzl, dtu, dtl), a_aff = newton(state, res, solve, -tu * zu, -tl * zl)
+        (_, _, dzu, dzl, dtu, dtl), a_aff = self.newton(state, res, solve, -tu * zu, -tl * zl)
         a_aff = jnp.minimum(1.0, a_aff)
         mu_aff = (
             jnp.sum((tu + a_aff * dtu) * (zu + a_aff * dzu))
             + jnp.sum((tl + a_aff * dtl) * (zl + a_aff * dzl))
-        ) / n_act
-        sigma = jnp.clip(mu_aff / jnp.maximum(mu, jnp.finfo(dtype).tiny), 0, 1) ** 3
+        ) / self.n_act
+        sigma = jnp.clip(mu_aff / jnp.maximum(mu, jnp.finfo(self.dtype).tiny), 0, 1) ** 3
         # corrector: centring plus the second-order term of the complementarity
         rc_u = jnp.where(up, -tu * zu + sigma * mu - dtu * dzu, 0)
         rc_l = jnp.where(dn, -tl * zl + sigma * mu - dtl * dzl, 0)
-        step, a_max = newton(state, res, solve, rc_u, rc_l)
+        step, a_max = self.newton(state, res, solve, rc_u, rc_l)
         alpha = jnp.minimum(1.0, _STEP_FRACTION * a_max)
         new = tuple(v + alpha * dv for v, dv in zip(state, step))
-        new_res = residuals(new)
+        new_res = self.residuals(new)
         # a non-finite step (NaN or inf anywhere makes a sum non-finite) is discarded and
         # the iteration repeated with the Newton matrix's diagonal raised by a relative
         # shift, 100× larger at each failure (dynamic regularisation: the residuals stay
@@ -375,42 +419,52 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
         # 2e-11 in every step stalls a 6-variable QP at MAX_ITER that solves in 9 without)
         finite = jnp.isfinite(sum(jnp.sum(v) for v in new) + jnp.sum(new_res["r_d"]))
         first = _FIRST_SHIFT_EPS * eps
-        shift = jnp.where(finite, jnp.where(shift > first, shift / 100.0, 0.0), jnp.maximum(100.0 * shift, first))
+        new_shift = jnp.where(finite, jnp.where(shift > first, shift / 100.0, 0.0), jnp.maximum(100.0 * shift, first))
         status = jnp.where(finite, new_res["status"],
-                           jnp.where(shift > max_shift, Status.NUMERICAL_ERROR, res["status"]))
-        state = jax.tree_util.tree_map(lambda u, v: jnp.where(finite, u, v), new, state)
-        res = jax.tree_util.tree_map(lambda u, v: jnp.where(finite, u, v), new_res, res)
-        res["status"] = status.astype(jnp.int32)
-        # (finished lanes of a vmapped batch are held by while_loop's own batching rule)
-        return state, res, it + 1, status != Status.MAX_ITER, shift
+                           jnp.where(new_shift > self.max_shift, Status.NUMERICAL_ERROR, res["status"]))
+        new_state = _select(finite, new, state)
+        new_res = _select(finite, new_res, res)
+        new_res["status"] = status.astype(jnp.int32)
+        return new_state, new_res, it + 1, status != Status.MAX_ITER, new_shift
 
-    def cond(carry):
-        _, _, it, done, _ = carry
-        return (~done) & (it < max_iter)
+    def finish(self, carry):
+        """(x, y, z_u, z_l, iterations, status); a start that is already non-finite (its
+        factorisation broke) returns zeros."""
+        (x, y, zu, zl, _, _), res, it, _, _ = carry
+        finite = _all_finite(x, y, zu, zl)
+        status = jnp.where(finite, res["status"], Status.NUMERICAL_ERROR).astype(jnp.int32)
+        x, y, zu, zl = (jnp.where(finite, v, 0) for v in (x, y, zu, zl))
+        return x, y, zu, zl, it, status
 
-    # starting point: x minimises ½xᵀ(P + GᵀG)x + qᵀx on Ax = b (cold) or is x0 (warm);
-    # slacks at least θ, multipliers θ²/t
-    if x0 is None:
-        x, _, _ = factor(up.astype(dtype) + dn.astype(dtype))(-q, jnp.zeros_like(lo), b)
-        theta = _THETA_COLD
+
+def _inf_norm(v):
+    return jnp.max(jnp.abs(v), initial=0.0)
+
+
+def _max_step(v, dv, mask):
+    """Largest α with v + α dv ≥ 0 on mask (inf if none binds)."""
+    ratio = jnp.where(mask & (dv < 0), -v / jnp.where(dv < 0, dv, -1), jnp.inf)
+    return jnp.min(ratio, initial=jnp.inf)
+
+
+def _select(pred, new, old):
+    return jax.tree_util.tree_map(lambda u, v: jnp.where(pred, u, v), new, old)
+
+
+def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0, compact=True):
+    """Solve one problem with ``_IPM`` (arguments as there; x0 None starts cold). Returns
+    (x, y, z_u, z_l, iterations, status). With ``compact`` the iterations run in
+    ``vfi_jax.batching.while_loop``: vmapped, the unfinished lanes are gathered into
+    smaller batches as the others finish (same results; docs/qp.md, "Compaction")."""
+    ipm = _IPM(kkt, q, A, b, lo, hi, obj0, tol, max_iter)
+    carry = ipm.start(x0)
+    if compact:
+        prob = (kkt, q, A, b, lo, hi, jnp.asarray(obj0, q.dtype))
+        make = lambda prob: _IPM(*prob, tol, max_iter)  # noqa: E731
+        carry = batching.while_loop(lambda p, c: make(p).active(c), lambda p, c: make(p).step(c), prob, carry)
     else:
-        x = x0
-        theta = _THETA_WARM
-    gx = g(x)
-    tu = jnp.where(up, jnp.maximum(hi0 - gx, theta), 1)
-    tl = jnp.where(dn, jnp.maximum(gx - lo0, theta), 1)
-    zu = jnp.where(up, theta**2 / tu, 0)
-    zl = jnp.where(dn, theta**2 / tl, 0)
-    state = (x, jnp.zeros(b.shape, dtype), zu, zl, tu, tl)
-    res = residuals(state)
-    carry = (state, res, jnp.int32(0), res["status"] != Status.MAX_ITER, jnp.zeros((), dtype))
-    state, res, it, _, _ = jax.lax.while_loop(cond, body, carry)
-    x, y, zu, zl, _, _ = state
-    # a start that is already non-finite (its factorisation broke) returns zeros
-    finite = _all_finite(x, y, zu, zl)
-    status = jnp.where(finite, res["status"], Status.NUMERICAL_ERROR).astype(jnp.int32)
-    x, y, zu, zl = (jnp.where(finite, v, 0) for v in (x, y, zu, zl))
-    return x, y, zu, zl, it, status
+        carry = jax.lax.while_loop(ipm.active, ipm.step, carry)
+    return ipm.finish(carry)
 
 
 def _rows_residual(kkt, q, A, b, lo, hi, x, y, zu, zl):
@@ -435,7 +489,7 @@ def _all_finite(*arrays):
     return jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in arrays]))
 
 
-def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend, dense, obj0=0.0):
+def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend, compact, dense, obj0=0.0):
     """Run a backend on a sanitised single problem and assemble the outputs.
 
     ok: input valid; infeasible: some lower bound exceeds its upper bound. Lanes that
@@ -451,7 +505,7 @@ def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend
     A_s = jnp.where(run, A, 0)
     if backend == "ipm":
         x, y, zu, zl, it, status = _ipm(
-            kkt, q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter, jnp.where(run, obj0, 0)
+            kkt, q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter, jnp.where(run, obj0, 0), compact
         )
     elif backend == "jaxopt_osqp":
         x, y, zu, zl, it, status = _box_osqp(
@@ -545,10 +599,10 @@ def _vectorise(fn, args, core_ndims, chunk):
     return jax.tree_util.tree_map(lambda o: o.reshape(batch + o.shape[1:]), out)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg"))
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact"))
 def solve_qp(
     P, q, A, b, C, l, u, lb, ub, x0=None, *, tol=None, max_iter=None, backend: Backend = "ipm",
-    chunk="auto", linalg="auto",
+    chunk="auto", linalg="auto", compact=True,
 ) -> QPResult:
     """Solve min ½xᵀPx + qᵀx s.t. Ax = b, l ≤ Cx ≤ u, lb ≤ x ≤ ub (see module docstring).
 
@@ -564,6 +618,9 @@ def solve_qp(
         whole batch at once. "auto": 16 on CPU, None on GPU (measured, docs/qp.md).
       linalg: how the Newton matrix is factored and solved, a ``vfi_jax.cholesky`` method
         ("lapack", "columns", "scalar") or "auto" (measured, docs/qp.md).
+      compact: in a batch (leading axes, or under ``jax.vmap``), gather the unfinished
+        problems into smaller batches as the others finish, instead of stepping every
+        problem until the slowest is done (same results; docs/qp.md, "Compaction").
 
     The batch axes *B of all arguments broadcast together. The dtype is that of the
     inputs (float64 or float32). Returns a ``QPResult``.
@@ -585,7 +642,7 @@ def solve_qp(
         P_s, C_s = jnp.where(ok, P, eye), jnp.where(ok, C, 0)
         kkt = _Dense(P_s, C_s, linalg)
         x, y, zc, status, it, pres, dres, obj = _solve_rows(
-            kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend,
+            kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend, compact,
             lambda: (P_s, C_s),
         )
         m = l.shape[0]
@@ -595,10 +652,10 @@ def solve_qp(
         return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg"))
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact"))
 def solve_posture_qp(
     J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq, x0=None, *,
-    tol=None, max_iter=None, backend: Backend = "ipm", chunk="auto", linalg="auto",
+    tol=None, max_iter=None, backend: Backend = "ipm", chunk="auto", linalg="auto", compact=True,
 ) -> PostureQPResult:
     """Solve the posture QP (6) with costs (7), VFI rows with slacks, bounds (13), equality (12).
 
@@ -616,7 +673,7 @@ def solve_posture_qp(
       a_eq: (*B, p, n), b_eq: (*B, p): equalities, e.g. (12) as p = 1 with
         a_eq = [vec4(r), 0, …], b_eq = 0.
       x0: optional (*B, n + m) warm start [q̇; s] (e.g. the previous step's solution).
-      tol, max_iter, backend, chunk, linalg: as in ``solve_qp``. The "jaxopt_osqp" backend solves the
+      tol, max_iter, backend, chunk, linalg, compact: as in ``solve_qp``. The "jaxopt_osqp" backend solves the
         same QP in (q̇, s) with dense matrices.
 
     Returns a ``PostureQPResult``. Units are those of the inputs (q̇ in the units of q per s).
@@ -661,7 +718,7 @@ def solve_posture_qp(
             return P, jnp.concatenate([W_s, -jnp.diag(soft)], axis=1)
 
         x, _, _, status, it, pres, dres, obj = _solve_rows(
-            kkt, q, A, b_eq, lo, hi, x0, ok, infeasible, tol, max_iter, backend, dense,
+            kkt, q, A, b_eq, lo, hi, x0, ok, infeasible, tol, max_iter, backend, compact, dense,
             0.5 * jnp.where(ok, e @ e, 0),
         )
         x = jnp.concatenate([x[:n], x[n:] * soft])  # hard-row slacks are exactly 0

@@ -54,3 +54,5 @@ support:
 qp:
   backend: ipm            # ipm (vfi_jax.qp) or jaxopt_osqp (jaxopt BoxOSQP)
   linalg: auto            # IPM Newton solves: auto, lapack, columns or scalar (vfi_jax.cholesky; docs/qp.md)
+  compact: true           # vmapped batches gather their unfinished posture calls and QP solves into
+                          # smaller batches as the others finish (vfi_jax.batching; docs/qp.md, same results)
