@@ -12,9 +12,12 @@ and each level's lanes are scattered back into the one above. Each lane takes ex
 iterations of its own loop, so results are those of ``lax.while_loop`` under vmap; what
 changes is the work: about Σ_k B/R^k × (iterations while level k is running) instead of
 B × the slowest lane's iterations. Each level is one more copy of the body in the
-compiled program.
+compiled program; a batch too small for a second level (≤ R lanes with the defaults)
+runs the plain vmapped loop.
 
-Used by the QP solver (``vfi_jax.qp``) for its interior-point iterations.
+Used by the QP solver (``vfi_jax.qp``) for its interior-point iterations and by the
+posture generator (``vfi_jax.posture.expand``) for its calls; measurements in docs/qp.md
+("Compaction") and docs/posture.md.
 """
 
 from __future__ import annotations
@@ -90,7 +93,8 @@ def _compacted(cond, body, operands, op_batched, carry, real, sizes):
 
     def step(c):  # inactive lanes are held
         run, new = active(c), body(operands, c)
-        return jax.tree_util.tree_map(lambda u, v: jnp.where(run.reshape(run.shape + (1,) * (u.ndim - 1)), u, v), new, c)
+        hold = lambda u, v: jnp.where(run.reshape(run.shape + (1,) * (u.ndim - 1)), u, v)  # noqa: E731
+        return jax.tree_util.tree_map(hold, new, c)
 
     carry = jax.lax.while_loop(lambda c: jnp.sum(active(c)) > nxt, step, carry)
     if nxt == 0:

@@ -370,7 +370,8 @@ class _IPM:
         x0 (warm); slacks at least θ, multipliers θ²/t."""
         up, dn, dtype = self.up, self.dn, self.dtype
         if x0 is None:
-            x, _, _ = self.factor(up.astype(dtype) + dn.astype(dtype))(-self.q, jnp.zeros(up.shape, dtype), self.b)
+            solve = self.factor(up.astype(dtype) + dn.astype(dtype))
+            x, _, _ = solve(-self.q, jnp.zeros(up.shape, dtype), self.b)
             theta = _THETA_COLD
         else:
             x = x0
@@ -419,7 +420,8 @@ class _IPM:
         # 2e-11 in every step stalls a 6-variable QP at MAX_ITER that solves in 9 without)
         finite = jnp.isfinite(sum(jnp.sum(v) for v in new) + jnp.sum(new_res["r_d"]))
         first = _FIRST_SHIFT_EPS * eps
-        new_shift = jnp.where(finite, jnp.where(shift > first, shift / 100.0, 0.0), jnp.maximum(100.0 * shift, first))
+        new_shift = jnp.where(finite, jnp.where(shift > first, shift / 100.0, 0.0),
+                              jnp.maximum(100.0 * shift, first))
         status = jnp.where(finite, new_res["status"],
                            jnp.where(new_shift > self.max_shift, Status.NUMERICAL_ERROR, res["status"]))
         new_state = _select(finite, new, state)
