@@ -623,6 +623,7 @@ def solve_qp(
       compact: in a batch (leading axes, or under ``jax.vmap``), gather the unfinished
         problems into smaller batches as the others finish, instead of stepping every
         problem until the slowest is done (same results; docs/qp.md, "Compaction").
+        "ipm" backend only.
 
     The batch axes *B of all arguments broadcast together. The dtype is that of the
     inputs (float64 or float32). Returns a ``QPResult``.
