@@ -4,7 +4,8 @@ one jit-compiled, vmappable function.
 ``generate_posture(problem, q0, stance, foot, surface)`` moves the foot of interest (FOI)
 ``foot`` from its contact in ``stance`` onto contact surface ``surface`` with a sequence
 of QPs (6) over q̇, and returns the new stance, its witness posture and the whole-body
-trajectory. One ``lax.while_loop`` runs it; each iteration is one attempt:
+trajectory. One while loop runs it (``vfi_jax.batching.while_loop``: vmapped, unfinished
+calls are compacted); each iteration is one attempt:
 
 1. build the stage's task Ψ and rows (8)–(17) at the current q and solve QP (6);
 2. integrate with eq. (18) at the current τ (τ_max after every accepted step);
