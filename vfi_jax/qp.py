@@ -248,6 +248,7 @@ class _Posture:
 # ----------------------------------------------------------------------------------
 
 
+@jax.tree_util.register_pytree_node_class
 class _IPM:
     """Mehrotra predictor-corrector on rows g(x) = [Cx; x] with lo ≤ g ≤ hi, A x = b.
 
@@ -263,11 +264,15 @@ class _IPM:
 
     The iteration state is a carry (state, res, it, done, shift): the iterate
     (x, y, z_u, z_l, t_u, t_l), its residuals and status, the iterations taken, whether
-    the status is final, and the dynamic diagonal shift.
+    the status is final, and the dynamic diagonal shift. An ``_IPM`` is a pytree (its
+    arrays, computed once, are leaves), so the loop takes it as its operand.
     """
 
+    _ARRAYS = ("kkt", "q", "A", "b", "obj0", "up", "dn", "hi0", "lo0", "n_act", "q_scale")
+    _STATIC = ("tol", "max_iter", "dtype", "m", "eps", "reg", "delta", "max_shift", "tol_inf")
+
     def __init__(self, kkt, q, A, b, lo, hi, obj0, tol, max_iter):
-        self.kkt, self.q, self.A, self.b, self.obj0 = kkt, q, A, b, obj0
+        self.kkt, self.q, self.A, self.b, self.obj0 = kkt, q, A, b, jnp.asarray(obj0, q.dtype)
         self.tol, self.max_iter = tol, max_iter
         dtype = self.dtype = q.dtype
         self.m = lo.shape[0] - q.shape[0]
@@ -283,6 +288,15 @@ class _IPM:
         self.tol_inf = min(1e3 * tol, 1e-3)  # certificate tolerance (rays are normalised by ∞-norm)
         # scales floored at eps, not 1: tiny problems stay accurate
         self.q_scale = jnp.maximum(eps, _inf_norm(q))
+
+    def tree_flatten(self):
+        return tuple(getattr(self, k) for k in self._ARRAYS), tuple(getattr(self, k) for k in self._STATIC)
+
+    @classmethod
+    def tree_unflatten(cls, static, arrays):
+        ipm = object.__new__(cls)
+        ipm.__dict__.update(zip(cls._ARRAYS, arrays), **dict(zip(cls._STATIC, static)))
+        return ipm
 
     def g(self, x):
         return jnp.concatenate([self.kkt.Cx(x), x])
@@ -461,9 +475,7 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0, compact=True):
     ipm = _IPM(kkt, q, A, b, lo, hi, obj0, tol, max_iter)
     carry = ipm.start(x0)
     if compact:
-        prob = (kkt, q, A, b, lo, hi, jnp.asarray(obj0, q.dtype))
-        make = lambda prob: _IPM(*prob, tol, max_iter)  # noqa: E731
-        carry = batching.while_loop(lambda p, c: make(p).active(c), lambda p, c: make(p).step(c), prob, carry)
+        carry = batching.while_loop(_IPM.active, _IPM.step, ipm, carry)
     else:
         carry = jax.lax.while_loop(ipm.active, ipm.step, carry)
     return ipm.finish(carry)
