@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import os
 import time
@@ -37,10 +38,10 @@ def batch(q0, stance, B):
     return jnp.tile(q0, (B, 1)), st, feet, surf
 
 
-def run(sizes, repeats, dtype, linalg="auto", compact=True):
+def run(sizes, repeats, dtype, linalg="auto", compact=True, restart=False):
     problem, q0, stance = scenes.wall_scene()
     problem = dataclasses.replace(problem, params=dataclasses.replace(problem.params, qp_linalg=linalg,
-                                                                      qp_compact=compact))
+                                                                      qp_compact=compact, qp_restart=restart))
     if dtype == "float32":
         problem, q0, stance = jax.tree.map(
             lambda a: a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a, (problem, q0, stance)
@@ -61,13 +62,13 @@ def run(sizes, repeats, dtype, linalg="auto", compact=True):
         t = float(np.median(times))
         qp = np.asarray(res.qp_solves)
         rows.append({
-            "B": B, "dtype": dtype, "linalg": linalg, "compact": compact, "compile_s": first - t, "call_s": t, "calls_per_s": B / t,
+            "B": B, "dtype": dtype, "linalg": linalg, "compact": compact, "restart": restart, "compile_s": first - t, "call_s": t, "calls_per_s": B / t,
             "qp_per_call": float(qp.mean()), "qp_per_s": float(qp.sum() / t),
             "success_rate": float(np.mean(np.asarray(res.success))),
             "backoffs_per_call": float(np.asarray(res.backoffs).mean()),
         })
         r = rows[-1]
-        print(f"{B:>6} {dtype:>8} {linalg:>7} {'on' if compact else 'off':>7} {r['compile_s']:>9.1f} {t * 1e3:>10.1f} {r['calls_per_s']:>9.1f} "
+        print(f"{B:>6} {dtype:>8} {linalg:>7} {'on' if compact else 'off':>7} {'on' if restart else 'off':>7} {r['compile_s']:>9.1f} {t * 1e3:>10.1f} {r['calls_per_s']:>9.1f} "
               f"{r['qp_per_call']:>8.1f} {r['qp_per_s']:>10.0f} {r['success_rate']:>6.2f}", flush=True)
     return rows
 
@@ -81,16 +82,16 @@ def main():
                     help="the QP solver's Newton-matrix factorisations to compare (posture qp_linalg)")
     ap.add_argument("--compact", nargs="+", default=["on"], choices=("on", "off"),
                     help="compaction of unfinished calls and QP solves to compare (posture qp_compact)")
+    ap.add_argument("--restart", nargs="+", default=["off"], choices=("on", "off"),
+                    help="restart of QPs stopped by their cap to compare (posture qp_restart)")
     ap.add_argument("--out", default="benchmarks/posture_cpu.json")
     args = ap.parse_args()
     info = vm.machine()
     print(json.dumps(info))
-    print(f"{'B':>6} {'dtype':>8} {'linalg':>7} {'compact':>7} {'compile s':>9} {'call ms':>10} {'calls/s':>9} {'QP/call':>8} {'QP/s':>10} {'succ':>6}")
+    print(f"{'B':>6} {'dtype':>8} {'linalg':>7} {'compact':>7} {'restart':>7} {'compile s':>9} {'call ms':>10} {'calls/s':>9} {'QP/call':>8} {'QP/s':>10} {'succ':>6}")
     rows = []
-    for dt in args.dtype:
-        for la in args.linalg:
-            for co in args.compact:
-                rows += run(args.sizes, args.repeats, dt, la, co == "on")
+    for dt, la, co, re in itertools.product(args.dtype, args.linalg, args.compact, args.restart):
+        rows += run(args.sizes, args.repeats, dt, la, co == "on", re == "on")
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as fh:
         json.dump({"machine": info, "scene": "wall_scene", "pairs": PAIRS, "results": rows}, fh, indent=2)

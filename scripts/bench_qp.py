@@ -23,6 +23,7 @@ qpax 1024). Prints a table and writes JSON with machine, versions, dtype and dev
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import time
 
@@ -80,15 +81,17 @@ def perturbed(probs, rng, scale=0.01):
     return out
 
 
-def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", warm=True, compact=True):
+def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", warm=True, compact=True,
+               restart=False):
     args = {k: jnp.asarray(v[:B], dtype) for k, v in probs.items()}
-    opts = dict(chunk=chunk, linalg=linalg, compact=compact)
+    opts = dict(chunk=chunk, linalg=linalg, compact=compact, restart=restart)
     first, best, r = timed(lambda: qp.solve_posture_qp(**args, **opts), reps)
     qd, s = np.asarray(r.qd, np.float64), np.asarray(r.s, np.float64)
     viol, gap = accuracy({k: v[:B] for k, v in probs.items()}, qd, s, f_ref)
     its = np.asarray(r.iterations)
-    name = f"ours (chunk {chunk}{'' if linalg == 'auto' else ', ' + linalg}{'' if compact else ', no compaction'})"
-    row = dict(solver=name, dtype=jnp.dtype(dtype).name, B=B, compile_s=first - best,
+    name = (f"ours (chunk {chunk}{'' if linalg == 'auto' else ', ' + linalg}{'' if compact else ', no compaction'}"
+            f"{', restart' if restart else ''})")
+    row = dict(solver=name, restart=restart, dtype=jnp.dtype(dtype).name, B=B, compile_s=first - best,
                qps=B / best, viol=viol, gap=gap, it_med=float(np.median(its)),
                it_max=int(its.max()), solved=float(np.mean(np.asarray(r.status) == 0)))
     if not warm:
@@ -206,6 +209,8 @@ def main():
                     help="Newton-matrix factorisations of our solver to compare")
     ap.add_argument("--compact", nargs="+", default=["on"], choices=("on", "off"),
                     help="compaction of unfinished lanes (solve_qp's compact) to compare")
+    ap.add_argument("--restart", nargs="+", default=["off"], choices=("on", "off"),
+                    help="restart of lanes stopped by the cap (solve_qp's restart) to compare")
     ap.add_argument("--no-warm", action="store_true", help="skip the warm-start columns")
     ap.add_argument("--n-ref", type=int, default=300, help="problems with a reference optimum")
     ap.add_argument("--n-seq", type=int, default=300, help="problems for the sequential solvers")
@@ -233,13 +238,11 @@ def main():
     for B in sizes:
         if "ours" in run:
             for dt in a.dtypes:
-                for ch in a.chunk:
+                for ch, la, co, re in itertools.product(a.chunk, a.linalg, a.compact, a.restart):
                     ch = None if ch == "none" else ch if ch == "auto" else int(ch)
-                    for la in a.linalg:
-                        for co in a.compact:
-                            rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch,
-                                                   la, warm=not a.no_warm, compact=co == "on"))
-                            print(fmt(rows[-1]), flush=True)
+                    rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch, la,
+                                           warm=not a.no_warm, compact=co == "on", restart=re == "on"))
+                    print(fmt(rows[-1]), flush=True)
         if "boxosqp" in run and B <= caps.get("boxosqp", B):
             rows.append(bench_boxosqp(probs, B, max(1, a.reps // 3), f_ref))
             print(fmt(rows[-1]), flush=True)

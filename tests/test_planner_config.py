@@ -34,6 +34,7 @@ def _write(tmp_path, mutate):
         (lambda d: d["qp"].update(backend="cvxpy"), "qp.backend", "expected one of"),
         (lambda d: d["qp"].update(linalg="qr"), "qp.linalg", "expected one of"),
         (lambda d: d["qp"].update(compact="yes"), "qp.compact", "expected"),
+        (lambda d: d["qp"].update(restart=1), "qp.restart", "expected"),
         (lambda d: d.pop("posture"), "posture", "missing key"),
     ],
 )
@@ -48,7 +49,7 @@ def test_bad_planner_files_name_the_key(tmp_path, mutate, key, expected):
 
 def test_values_are_read(tmp_path):
     path = _write(tmp_path, lambda d: (d["posture"].update(eta_d=2.5), d["support"].update(max_normal_force=None),
-                                       d["qp"].update(linalg="columns", compact=False)))
+                                       d["qp"].update(linalg="columns", compact=False, restart=True)))
     p = pm.load_posture_params(path)
     assert p.eta_d == 2.5 and p.support.max_normal_force == float("inf") and p.qp_linalg == "columns"
-    assert p.qp_compact is False
+    assert p.qp_compact is False and p.qp_restart is True

@@ -356,10 +356,43 @@ def test_non_finite_general_input():
 
 
 def test_iteration_limit_is_reported():
+    """MAX_ITER at the cap; with the restart after a second run of as many."""
     p = random_posture_qps(np.random.default_rng(10), 4)
     r = qp.solve_posture_qp(**jnp_args(p), max_iter=3)
     assert np.all(np.asarray(r.status) == Status.MAX_ITER)
     assert np.all(np.asarray(r.iterations) == 3)
+    r = qp.solve_posture_qp(**jnp_args(p), max_iter=3, restart=True)
+    assert np.all(np.asarray(r.status) == Status.MAX_ITER)
+    assert np.all(np.asarray(r.iterations) == 6)
+
+
+def test_restart_solves_problems_the_cap_stopped_and_leaves_the_others_alone():
+    """The 11 benchmark problems (of 65,536; scripts/bench_qp.py's draw, saved in
+    tests/data/qp_slow_tail.npz) that end MAX_ITER at 50 iterations, batched with 29 that
+    solve: restarted warm with the robust steps, at least the seven whose first run
+    converged but kept a dual residual above the tolerance are SOLVED (docs/qp.md, "The
+    slow tail"), to the reference's objective; lanes solved by the first run are the same
+    bit for bit, their iterations too."""
+    hard = dict(np.load("tests/data/qp_slow_tail.npz"))
+    hard.pop("index")
+    easy = random_posture_qps(np.random.default_rng(21), 29)
+    p = {k: np.concatenate([hard[k], easy[k]]) for k in easy}
+    off = qp.solve_posture_qp(**jnp_args(p))
+    on = qp.solve_posture_qp(**jnp_args(p), restart=True)
+    st_off, st_on = np.asarray(off.status), np.asarray(on.status)
+    assert np.all(st_off[:11] == Status.MAX_ITER) and np.all(st_off[11:] == Status.SOLVED)
+    solved = np.flatnonzero(st_on[:11] == Status.SOLVED)
+    assert len(solved) >= 7
+    its = np.asarray(on.iterations)[:11]
+    assert np.all((its > 50) & (its <= 100))
+    for i in solved:
+        one = take(p, i)
+        qd, s = np.asarray(on.qd[i]), np.asarray(on.s[i])
+        f_ref = reference_posture(one)[2]
+        assert posture_violation(one, qd, s) <= VIOL
+        assert abs(posture_cost(one, qd, s) - f_ref) <= GAP * abs(f_ref)
+    for name in ("qd", "s", "status", "iterations", "objective"):
+        np.testing.assert_array_equal(np.asarray(getattr(on, name))[11:], np.asarray(getattr(off, name))[11:])
 
 
 # ----------------------------------------------------------------------------------

@@ -104,6 +104,7 @@ class PostureParams:
     qp_backend: str = "ipm"
     qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.cholesky; "auto": qp's default)
     qp_compact: bool = True  # vmapped batches compact their unfinished calls and QP solves (vfi_jax.batching)
+    qp_restart: bool = False  # restart a QP stopped by its iteration cap with robust steps (vfi_jax.qp)
     support: SupportParams = field(default_factory=lambda: SupportParams(max_normal_force=1.0))
 
     @property
@@ -500,7 +501,7 @@ def _drift(problem, call, q_plus, stage, eta_o, tau):
     res = solve_posture_qp(
         J, eta_o * D, p.lam, 0.0, W, jnp.full(1, C.BIG), jnp.zeros(1),
         jnp.full(nq, -jnp.inf), jnp.full(nq, jnp.inf), a_eq, b_eq, backend=p.qp_backend,
-        linalg=p.qp_linalg, compact=p.qp_compact,
+        linalg=p.qp_linalg, compact=p.qp_compact, restart=p.qp_restart,
     )
     ok = _qp_usable(res)
     return integrate_configuration(q_plus, jnp.where(ok, res.qd, 0.0), tau), ok
@@ -520,7 +521,7 @@ def _step(problem: Problem, call: _Call, s: _State) -> _State:
     lo, hi = C.velocity_bounds(s.q, *configuration_limits(robot), p.eta_d, p.b_d)
     res = solve_posture_qp(
         J_task, e_task, p.lam, p.alpha, rows.W, rows.w, rows.s_max, lo, hi, a_eq, b_eq,
-        x0=s.warm, backend=p.qp_backend, linalg=p.qp_linalg, compact=p.qp_compact,
+        x0=s.warm, backend=p.qp_backend, linalg=p.qp_linalg, compact=p.qp_compact, restart=p.qp_restart,
     )
     qp_ok = _qp_usable(res)
     q_plus = integrate_configuration(s.q, res.qd, s.tau)
@@ -678,6 +679,7 @@ PLANNER_SCHEMA = cfg.Record({
         "backend": cfg.Field(cfg.Str(choices=("ipm", "jaxopt_osqp")), None),
         "linalg": cfg.Field(cfg.Str(choices=("auto",) + cholesky.METHODS), None),
         "compact": cfg.Field(cfg.Bool(), None),
+        "restart": cfg.Field(cfg.Bool(), None),
     }), {}),
 })
 
@@ -695,7 +697,7 @@ def posture_params_from_dict(data: dict, leg_names, source="<dict>") -> PostureP
     sup = {k: v for k, v in data.get("support", {}).items() if v is not None}
     if "max_normal_force" in data.get("support", {}) and data["support"]["max_normal_force"] is None:
         sup["max_normal_force"] = float("inf")
-    for key in ("backend", "linalg", "compact"):
+    for key in ("backend", "linalg", "compact", "restart"):
         if data.get("qp", {}).get(key) is not None:
             post[f"qp_{key}"] = data["qp"][key]
     params = PostureParams(**post, support=SupportParams(**sup))

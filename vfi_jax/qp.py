@@ -30,7 +30,9 @@ iterates (a normalised dual ray for primal infeasibility, a normalised primal ra
 infeasibility), checked only while the matching residual is not converging. On CPU the
 batch is solved in vmapped chunks of 16 (``chunk``); in any vmapped batch (batch axes,
 chunks, a caller's vmap) the unfinished problems are gathered into smaller batches as the
-others finish (``compact``, ``vfi_jax.batching``). The Newton matrix is factored by
+others finish (``compact``, ``vfi_jax.batching``). Optionally (``restart``) a problem
+stopped by the iteration cap is solved once more, warm from its last iterate, with
+iterative refinement and a Gondzio corrector in every step. The Newton matrix is factored by
 ``vfi_jax.cholesky`` (``linalg``: LAPACK-style calls by default, or unrolled code;
 docs/qp.md has the measurements).
 
@@ -266,14 +268,18 @@ class _IPM:
     (x, y, z_u, z_l, t_u, t_l), its residuals and status, the iterations taken, whether
     the status is final, and the dynamic diagonal shift. An ``_IPM`` is a pytree (its
     arrays, computed once, are leaves), so the loop takes it as its operand.
+
+    ``robust`` (static; the restart of ``_ipm``): each step adds one round of iterative
+    refinement (``refined``) and one Gondzio corrector (``centred``), two more solves with
+    the same factorisation.
     """
 
     _ARRAYS = ("kkt", "q", "A", "b", "obj0", "up", "dn", "hi0", "lo0", "n_act", "q_scale")
-    _STATIC = ("tol", "max_iter", "dtype", "m", "eps", "reg", "delta", "max_shift", "tol_inf")
+    _STATIC = ("tol", "max_iter", "dtype", "m", "eps", "reg", "delta", "max_shift", "tol_inf", "robust")
 
-    def __init__(self, kkt, q, A, b, lo, hi, obj0, tol, max_iter):
+    def __init__(self, kkt, q, A, b, lo, hi, obj0, tol, max_iter, robust=False):
         self.kkt, self.q, self.A, self.b, self.obj0 = kkt, q, A, b, jnp.asarray(obj0, q.dtype)
-        self.tol, self.max_iter = tol, max_iter
+        self.tol, self.max_iter, self.robust = tol, max_iter, robust
         dtype = self.dtype = q.dtype
         self.m = lo.shape[0] - q.shape[0]
         eps = self.eps = jnp.finfo(dtype).eps
@@ -296,6 +302,12 @@ class _IPM:
     def tree_unflatten(cls, static, arrays):
         ipm = object.__new__(cls)
         ipm.__dict__.update(zip(cls._ARRAYS, arrays), **dict(zip(cls._STATIC, static)))
+        return ipm
+
+    def robust_copy(self):
+        """This problem with the robust steps (``refined`` and ``centred`` in ``step``)."""
+        ipm = object.__new__(type(self))
+        ipm.__dict__.update(self.__dict__, robust=True)
         return ipm
 
     def g(self, x):
@@ -373,11 +385,56 @@ class _IPM:
         dtl = jnp.where(dn, r_l + dg, 0)
         dzu = jnp.where(up, (rc_u - zu * dtu) / tu, 0)
         dzl = jnp.where(dn, (rc_l - zl * dtl) / tl, 0)
-        alpha = jnp.minimum(
+        step = (dx, dy, dzu, dzl, dtu, dtl)
+        return step, self.max_step(state, step)
+
+    def max_step(self, state, step):
+        """Largest α keeping t, z ≥ 0 along a step (inf if nothing binds)."""
+        up, dn = self.up, self.dn
+        _, _, zu, zl, tu, tl = state
+        _, _, dzu, dzl, dtu, dtl = step
+        return jnp.minimum(
             jnp.minimum(_max_step(tu, dtu, up), _max_step(tl, dtl, dn)),
             jnp.minimum(_max_step(zu, dzu, up), _max_step(zl, dzl, dn)),
         )
-        return (dx, dy, dzu, dzl, dtu, dtl), alpha
+
+    def refined(self, state, res, solve, step):
+        """The step plus one round of iterative refinement on the dual equation
+        P dx + Aᵀdy + Gᵀdz = −r_d (its other equations hold exactly by construction):
+        the multipliers of active rows, dz = (r_c − z dt)/t, carry the rounding of G dx
+        times z/t ≈ 1e14 (docs/qp.md, "The slow tail")."""
+        m = self.m
+        dx, dy, dzu, dzl, _, _ = step
+        dzc = dzu - dzl
+        r = self.kkt.Px(dx) + self.A.T @ dy + self.kkt.CTz(dzc[:m]) + dzc[m:] + res["r_d"]
+        zero_g, zero_e = jnp.zeros_like(res["r_u"]), jnp.zeros_like(res["r_e"])
+        res1 = dict(r_d=r, r_e=zero_e, r_u=zero_g, r_l=zero_g)
+        fix, _ = self.newton(state, res1, solve, zero_g, zero_g)
+        step = tuple(v + dv for v, dv in zip(step, fix))
+        return step, self.max_step(state, step)
+
+    def centred(self, state, solve, step, a_max, target):
+        """The step plus one Gondzio multiple-centrality corrector (Gondzio 1996): aim at
+        α̃ = min(1, 1.5α + 0.2) and pull the complementarity products of the trial point
+        into [0.1, 10]·σμ; kept only if it lengthens the step by 1 %."""
+        up, dn = self.up, self.dn
+        _, _, zu, zl, tu, tl = state
+        _, _, dzu, dzl, dtu, dtl = step
+        a_try = jnp.minimum(1.0, 1.5 * jnp.minimum(1.0, a_max) + 0.2)
+        lo, hi = 0.1 * target, 10.0 * target
+
+        def pull(t, dt, z, dz, mask):
+            v = (t + a_try * dt) * (z + a_try * dz)
+            push = jnp.where(v < lo, lo - v, jnp.where(v > hi, jnp.maximum(hi - v, -hi), 0.0))
+            return jnp.where(mask, push, 0.0)
+
+        zero_g, zero_e = jnp.zeros_like(tu), jnp.zeros_like(self.b)
+        res0 = dict(r_d=jnp.zeros_like(self.q), r_e=zero_e, r_u=zero_g, r_l=zero_g)
+        fix, _ = self.newton(state, res0, solve, pull(tu, dtu, zu, dzu, up), pull(tl, dtl, zl, dzl, dn))
+        new = tuple(v + dv for v, dv in zip(step, fix))
+        a_new = self.max_step(state, new)
+        keep = jnp.minimum(1.0, a_new) >= 1.01 * jnp.minimum(1.0, a_max)
+        return _select(keep, new, step), jnp.where(keep, a_new, a_max)
 
     def start(self, x0):
         """The first carry: x minimises ½xᵀ(P + GᵀG)x + qᵀx on Ax = b (x0 None: cold) or is
@@ -422,6 +479,9 @@ class _IPM:
         rc_u = jnp.where(up, -tu * zu + sigma * mu - dtu * dzu, 0)
         rc_l = jnp.where(dn, -tl * zl + sigma * mu - dtl * dzl, 0)
         step, a_max = self.newton(state, res, solve, rc_u, rc_l)
+        if self.robust:  # the restart's steps (``_ipm``)
+            step, a_max = self.refined(state, res, solve, step)
+            step, a_max = self.centred(state, solve, step, a_max, sigma * mu)
         alpha = jnp.minimum(1.0, _STEP_FRACTION * a_max)
         new = tuple(v + alpha * dv for v, dv in zip(state, step))
         new_res = self.residuals(new)
@@ -467,17 +527,30 @@ def _select(pred, new, old):
     return jax.tree_util.tree_map(lambda u, v: jnp.where(pred, u, v), new, old)
 
 
-def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0, compact=True):
+def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0, compact=True, restart=False):
     """Solve one problem with ``_IPM`` (arguments as there; x0 None starts cold). Returns
     (x, y, z_u, z_l, iterations, status). With ``compact`` the iterations run in
     ``vfi_jax.batching.while_loop``: vmapped, the unfinished lanes are gathered into
-    smaller batches as the others finish (same results; docs/qp.md, "Compaction")."""
+    smaller batches as the others finish (same results; docs/qp.md, "Compaction").
+
+    With ``restart`` a problem stopped by the cap (``MAX_ITER``) is solved once more, warm
+    from its last iterate, by the robust steps (``_IPM.refined`` and ``_IPM.centred``) for
+    up to max_iter more iterations; its iterations count both runs. The others are
+    untouched, bit for bit (docs/qp.md, "The restart")."""
+
+    def loop(ipm, carry):
+        if compact:
+            return batching.while_loop(_IPM.active, _IPM.step, ipm, carry)
+        return jax.lax.while_loop(ipm.active, ipm.step, carry)
+
     ipm = _IPM(kkt, q, A, b, lo, hi, obj0, tol, max_iter)
-    carry = ipm.start(x0)
-    if compact:
-        carry = batching.while_loop(_IPM.active, _IPM.step, ipm, carry)
-    else:
-        carry = jax.lax.while_loop(ipm.active, ipm.step, carry)
+    carry = loop(ipm, ipm.start(x0))
+    if restart:
+        again = carry[1]["status"] == Status.MAX_ITER
+        robust = ipm.robust_copy()
+        state, res, _, done, shift = robust.start(carry[0][0])
+        state, res, it, _, shift = loop(robust, (state, res, jnp.int32(0), done | ~again, shift))
+        carry = _select(again, (state, res, carry[2] + it, carry[3], shift), carry)
     return ipm.finish(carry)
 
 
@@ -503,7 +576,8 @@ def _all_finite(*arrays):
     return jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in arrays]))
 
 
-def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend, compact, dense, obj0=0.0):
+def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend, compact, restart, dense,
+                obj0=0.0):
     """Run a backend on a sanitised single problem and assemble the outputs.
 
     ok: input valid; infeasible: some lower bound exceeds its upper bound. Lanes that
@@ -519,7 +593,7 @@ def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend
     A_s = jnp.where(run, A, 0)
     if backend == "ipm":
         x, y, zu, zl, it, status = _ipm(
-            kkt, q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter, jnp.where(run, obj0, 0), compact
+            kkt, q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter, jnp.where(run, obj0, 0), compact, restart
         )
     elif backend == "jaxopt_osqp":
         x, y, zu, zl, it, status = _box_osqp(
@@ -613,10 +687,10 @@ def _vectorise(fn, args, core_ndims, chunk):
     return jax.tree_util.tree_map(lambda o: o.reshape(batch + o.shape[1:]), out)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact"))
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart"))
 def solve_qp(
     P, q, A, b, C, l, u, lb, ub, x0=None, *, tol=None, max_iter=None, backend: Backend = "ipm",
-    chunk="auto", linalg="auto", compact=True,
+    chunk="auto", linalg="auto", compact=True, restart=False,
 ) -> QPResult:
     """Solve min ½xᵀPx + qᵀx s.t. Ax = b, l ≤ Cx ≤ u, lb ≤ x ≤ ub (see module docstring).
 
@@ -636,6 +710,11 @@ def solve_qp(
         problems into smaller batches as the others finish, instead of stepping every
         problem until the slowest is done (same results; docs/qp.md, "Compaction").
         "ipm" backend only.
+      restart: a problem stopped by max_iter is solved once more, warm from its last
+        iterate, with iterative refinement and a Gondzio corrector in each step, for up to
+        max_iter more iterations (its ``iterations`` count both runs; the other problems
+        are untouched). Off by default: XLA on the CPU (jaxlib 0.9.2) crashed compiling
+        it for one vmap of 1,024 (docs/qp.md, "The restart"). "ipm" backend only.
 
     The batch axes *B of all arguments broadcast together. The dtype is that of the
     inputs (float64 or float32). Returns a ``QPResult``.
@@ -657,7 +736,7 @@ def solve_qp(
         P_s, C_s = jnp.where(ok, P, eye), jnp.where(ok, C, 0)
         kkt = _Dense(P_s, C_s, linalg)
         x, y, zc, status, it, pres, dres, obj = _solve_rows(
-            kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend, compact,
+            kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend, compact, restart,
             lambda: (P_s, C_s),
         )
         m = l.shape[0]
@@ -667,10 +746,11 @@ def solve_qp(
         return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact"))
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart"))
 def solve_posture_qp(
     J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq, x0=None, *,
     tol=None, max_iter=None, backend: Backend = "ipm", chunk="auto", linalg="auto", compact=True,
+    restart=False,
 ) -> PostureQPResult:
     """Solve the posture QP (6) with costs (7), VFI rows with slacks, bounds (13), equality (12).
 
@@ -688,8 +768,8 @@ def solve_posture_qp(
       a_eq: (*B, p, n), b_eq: (*B, p): equalities, e.g. (12) as p = 1 with
         a_eq = [vec4(r), 0, …], b_eq = 0.
       x0: optional (*B, n + m) warm start [q̇; s] (e.g. the previous step's solution).
-      tol, max_iter, backend, chunk, linalg, compact: as in ``solve_qp``. The "jaxopt_osqp" backend solves the
-        same QP in (q̇, s) with dense matrices.
+      tol, max_iter, backend, chunk, linalg, compact, restart: as in ``solve_qp``. The
+        "jaxopt_osqp" backend solves the same QP in (q̇, s) with dense matrices.
 
     Returns a ``PostureQPResult``. Units are those of the inputs (q̇ in the units of q per s).
     """
@@ -733,7 +813,7 @@ def solve_posture_qp(
             return P, jnp.concatenate([W_s, -jnp.diag(soft)], axis=1)
 
         x, _, _, status, it, pres, dres, obj = _solve_rows(
-            kkt, q, A, b_eq, lo, hi, x0, ok, infeasible, tol, max_iter, backend, compact, dense,
+            kkt, q, A, b_eq, lo, hi, x0, ok, infeasible, tol, max_iter, backend, compact, restart, dense,
             0.5 * jnp.where(ok, e @ e, 0),
         )
         x = jnp.concatenate([x[:n], x[n:] * soft])  # hard-row slacks are exactly 0

@@ -56,3 +56,6 @@ qp:
   linalg: auto            # IPM Newton solves: auto, lapack, columns or scalar (vfi_jax.cholesky; docs/qp.md)
   compact: true           # vmapped batches gather their unfinished posture calls and QP solves into
                           # smaller batches as the others finish (vfi_jax.batching; docs/qp.md, same results)
+  restart: false          # true: a QP stopped by its iteration cap is solved once more, warm, with robust
+                          # steps (vfi_jax.qp). Off: the generator backs off τ on MAX_ITER, and the restart
+                          # cost 13-19 % of a posture call on the CPU with no QP restarted (docs/posture.md)
