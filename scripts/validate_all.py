@@ -4,12 +4,14 @@
     python scripts/validate_all.py out/plans                   # kinematic checks + physics replay
     python scripts/validate_all.py out/plans --jobs 2 --out benchmarks/validation_cpu.json
     python scripts/validate_all.py out/plans --no-physics
+    python scripts/validate_all.py out/plans --controllers force servo   # both replay controllers
 
 A plan is a folder holding ``plan.npz`` and ``plan.json`` (``vfi-jax plan --out`` and
 ``plan_all.py --plans-dir`` write them). Each plan's report is ``vfi_jax.sim.report.
 validate_plan``'s (the one ``vfi-jax validate`` writes); the JSON is the list of them plus
 the machine and versions. ``--jobs N`` validates N plans at once in separate processes
-(the replay is single-threaded Python stepping MuJoCo).
+(the replay is single-threaded Python stepping MuJoCo). ``--controllers`` replays every
+plan with each listed replay controller (``control.mode`` of configs/sim/default.yaml).
 """
 
 from __future__ import annotations
@@ -26,14 +28,19 @@ from vfi_jax import machine as vm
 def _validate(args):
     """One plan's report; a plan that cannot be validated gives an ERROR report (the
     others still run)."""
-    path, physics = args
-    from vfi_jax.sim.report import validate_plan
+    path, physics, mode = args
+    import dataclasses
 
+    from vfi_jax.sim.report import validate_plan
+    from vfi_jax.sim.scene import load_sim_config
+
+    sim = load_sim_config()
+    sim = dataclasses.replace(sim, control={**sim.control, "mode": mode or sim.control["mode"]})
     try:
-        return validate_plan(path, physics=physics)
+        return {**validate_plan(path, sim=sim, physics=physics), "controller": sim.control["mode"]}
     except Exception as e:  # noqa: BLE001 — reported, not raised: one bad plan must not stop the run
         return {"verdict": "ERROR", "summary": f"ERROR {path}: {type(e).__name__}: {e}", "plan": path,
-                "physics": physics, "checks": []}
+                "physics": physics, "checks": [], "controller": sim.control["mode"]}
 
 
 def _worst(report, name):
@@ -54,11 +61,12 @@ def table(reports, root=None) -> str:
     """The markdown table of docs/validation.md (lengths in mm / cm as headed); plans are
     named by their path below ``root``."""
     fmt = lambda v, scale, nd: "—" if v is None else f"{v * scale:.{nd}f}"  # noqa: E731
-    lines = ["| plan | kinematic | balance margin (mm) | penetration beyond allowance (mm) | physics replay "
+    lines = ["| plan | controller | kinematic | balance margin (mm) | penetration beyond allowance (mm) | physics replay "
              "| top torso speed (m/s) | torso error (cm) | torso angle (rad) | slip (mm) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in reports:
         name = Path(r["plan"]).relative_to(root) if root else Path(r["plan"]).name
+        name = f"{name} | {r.get('controller', '—') if r['physics'] else '—'}"
         if r["verdict"] == "ERROR":
             lines.append(f"| {name} | ERROR | " + " | ".join(["—"] * 7) + " |")
             continue
@@ -78,13 +86,15 @@ def main(argv=None) -> int:
     ap.add_argument("--no-physics", action="store_true", help="kinematic checks only")
     ap.add_argument("--jobs", type=int, default=1, help="plans validated at once (processes)")
     ap.add_argument("--out", default="benchmarks/validation_cpu.json")
+    ap.add_argument("--controllers", nargs="+", choices=("force", "servo"), default=[None],
+                    help="replay controllers to compare (default: the settings file's)")
     args = ap.parse_args(argv)
     root = Path(args.plans)
     plans = sorted(p.parent for p in root.glob("**/plan.npz"))
     if not plans:
         print(f"error: no plan.npz under {root}", file=sys.stderr)
         return 2
-    work = [(str(p), not args.no_physics) for p in plans]
+    work = [(str(p), not args.no_physics, mode) for p in plans for mode in args.controllers]
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as pool:
             reports = list(pool.map(_validate, work))

@@ -368,22 +368,26 @@ def test_iteration_limit_is_reported():
 
 def test_restart_solves_problems_the_cap_stopped_and_leaves_the_others_alone():
     """The 11 benchmark problems (of 65,536; scripts/bench_qp.py's draw, saved in
-    tests/data/qp_slow_tail.npz) that end MAX_ITER at 50 iterations, batched with 29 that
-    solve: restarted warm with the robust steps, at least the seven whose first run
-    converged but kept a dual residual above the tolerance are SOLVED (docs/qp.md, "The
-    slow tail"), to the reference's objective; lanes solved by the first run are the same
-    bit for bit, their iterations too."""
+    tests/data/qp_slow_tail.npz) that end MAX_ITER at 50 iterations on the Intel VM,
+    batched with 29 that solve. How many of the 11 a first run stops at the cap depends on
+    the machine's floating point (on an AMD EPYC VM 9 of them; they sit on a knife's edge,
+    docs/qp.md, "The slow tail"), so the test takes the stopped lanes as it finds them:
+    restarted warm with the robust steps, every one that has a strictly feasible point is
+    SOLVED, to the reference's objective (the four without one — interior margins 0, 0, 0,
+    8e-7, scripts/qp_tail.py — may stay stopped: Intel leaves three, AMD four); lanes solved
+    by the first run are the same bit for bit, their iterations too."""
     hard = dict(np.load("tests/data/qp_slow_tail.npz"))
-    hard.pop("index")
+    no_interior = np.isin(hard.pop("index"), [12678, 21924, 25702, 37680])
     easy = random_posture_qps(np.random.default_rng(21), 29)
     p = {k: np.concatenate([hard[k], easy[k]]) for k in easy}
     off = qp.solve_posture_qp(**jnp_args(p))
     on = qp.solve_posture_qp(**jnp_args(p), restart=True)
     st_off, st_on = np.asarray(off.status), np.asarray(on.status)
-    assert np.all(st_off[:11] == Status.MAX_ITER) and np.all(st_off[11:] == Status.SOLVED)
-    solved = np.flatnonzero(st_on[:11] == Status.SOLVED)
-    assert len(solved) >= 7
-    its = np.asarray(on.iterations)[:11]
+    stopped = np.flatnonzero(st_off == Status.MAX_ITER)
+    assert np.all(st_off[11:] == Status.SOLVED) and np.all(stopped < 11) and len(stopped) >= 5
+    solved = stopped[st_on[stopped] == Status.SOLVED]
+    assert set(stopped[~no_interior[stopped]]) <= set(solved)
+    its = np.asarray(on.iterations)[stopped]
     assert np.all((its > 50) & (its <= 100))
     for i in solved:
         one = take(p, i)
@@ -391,8 +395,9 @@ def test_restart_solves_problems_the_cap_stopped_and_leaves_the_others_alone():
         f_ref = reference_posture(one)[2]
         assert posture_violation(one, qd, s) <= VIOL
         assert abs(posture_cost(one, qd, s) - f_ref) <= GAP * abs(f_ref)
+    first = np.setdiff1d(np.arange(len(st_off)), stopped)
     for name in ("qd", "s", "status", "iterations", "objective"):
-        np.testing.assert_array_equal(np.asarray(getattr(on, name))[11:], np.asarray(getattr(off, name))[11:])
+        np.testing.assert_array_equal(np.asarray(getattr(on, name))[first], np.asarray(getattr(off, name))[first])
 
 
 # ----------------------------------------------------------------------------------

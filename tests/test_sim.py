@@ -21,6 +21,8 @@ from vfi_jax import io as pio
 from vfi_jax import scenario as scm
 from vfi_jax.sim.report import validate_plan
 from vfi_jax.sim.scene import load_sim_config, obstacle_solids, scene_to_mjcf
+from vfi_jax.sim.control import distribute_wrench
+from vfi_jax.sim.replay import sample_times, slip_velocity, swing_offsets
 from vfi_jax.sim.validate import balance_margin, qpos_of, support_region
 
 
@@ -247,7 +249,7 @@ def test_physics_replay_fails_a_plan_for_a_robot_that_cannot_follow_it(short, si
     # the plan replayed on a robot carrying its trunk mass 0.5 m ahead: it tips over
     robot = dataclasses.replace(sc.robot, body_com=sc.robot.body_com.at[0].set(np.array([0.5, 0.0, 0.0])))
     r = validate_plan(p, dataclasses.replace(sc, robot=robot), sim, physics=True)
-    assert {"torso_position", "torso_orientation"} <= _failed(r)
+    assert "torso_orientation" in _failed(r)  # it pitches forward (the force controller keeps its position)
     assert _check(r, "torso_orientation")["worst"] > 0.3
     assert "simulation" not in _failed(r)  # a fall, not a diverging simulation
 
@@ -258,7 +260,8 @@ def test_a_diverging_simulation_fails_the_simulation_check(short, sim):
     # torso runs away (gap_crossing seed 1 diverges so at default settings, finite and
     # without a MuJoCo warning: the speed bound is what sees it)
     stiff = dataclasses.replace(sim, scene={**sim.scene, "timestep": 0.01},
-                                actuator={**sim.actuator, "kp": 3000.0, "force_limit": 1e4})
+                                actuator={**sim.actuator, "kp": 3000.0, "force_limit": 1e4},
+                                control={**sim.control, "mode": "servo"})  # every servo tracking
     r = validate_plan(p, sc, stiff, physics=True)
     s = _check(r, "simulation")
     assert not s["passed"] and s["worst"] > sim.replay["max_speed"]
@@ -266,17 +269,150 @@ def test_a_diverging_simulation_fails_the_simulation_check(short, sim):
     assert s["where"]["cause"] == "speed"
 
 
-def test_a_mujoco_instability_warning_fails_the_simulation_check(short, sim, monkeypatch):
+@pytest.mark.parametrize("mode", ["force", "servo"])
+def test_a_mujoco_instability_warning_fails_the_simulation_check(short, sim, monkeypatch, mode):
     from vfi_jax.sim import replay
 
     sc, p = short
+    sim = dataclasses.replace(sim, control={**sim.control, "mode": mode})
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
     # NaN joint torques make qacc NaN: MuJoCo warns, resets the state to time 0 and goes on
-    monkeypatch.setattr(replay, "feedforward", lambda plan, *a, **k: (np.full((len(plan.q), 18), np.nan), 0))
+    if mode == "servo":
+        monkeypatch.setattr(replay, "feedforward", lambda plan, *a, **k: (np.full((len(plan.q), 18), np.nan), 0))
+    else:
+        monkeypatch.setattr(replay, "balance_torques", lambda model, *a, **k: (np.full(model.nv - 6, np.nan), 0.0))
     checks, _ = replay.replay_checks(p, model, sc, sim)
     s = next(c for c in checks if c.name == "simulation")
     assert not s.passed and s.where["cause"] == "warning mjWARN_BADQACC"
     assert 0.0 < s.where["stopped_at"] <= 2 * model.opt.timestep  # the first step, not the reset time
+
+
+# --- the replay's force controller -----------------------------------------------
+
+
+def _tangential(f, n):
+    return np.linalg.norm(f - (f @ n)[..., None] * n if f.ndim == 1 else f - np.sum(f * n, 1)[:, None] * n, axis=-1)
+
+
+def _meets(f, points, wrench):
+    return np.r_[f.sum(0), np.cross(points, f).sum(0)] - wrench
+
+
+def test_distribute_wrench_uses_no_friction_where_vertical_forces_suffice(rng):
+    for _ in range(20):
+        pts = np.c_[rng.uniform(-0.3, 0.3, (5, 2)), np.zeros(5)]
+        up = np.tile([0.0, 0.0, 1.0], (5, 1))
+        com = pts[:, :2].mean(0)  # inside the hull: vertical forces alone can hold it
+        # oracle: an LP over vertical forces only, sharing nothing with the code under test
+        A = np.r_[np.ones((1, 5)), pts[:, 1:2].T - com[1], -(pts[:, 0:1].T - com[0])]
+        assert linprog(np.zeros(5), A_eq=A, b_eq=[1.0, 0.0, 0.0], bounds=(0, None)).status == 0
+        rel = pts - np.r_[com, 0.0]
+        f, err = distribute_wrench(rel, up, [0.7] * 5, np.r_[0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+        assert err == 0.0 and np.abs(_meets(f, rel, [0, 0, 1, 0, 0, 0])).max() < 1e-9
+        assert _tangential(f, up).max() < 1e-9 and f[:, 2].min() > -1e-12
+
+
+def test_distribute_wrench_on_two_walls_keeps_cones_bounds_and_torque_limits(rng):
+    # a body held up between two walls by friction alone (chimney): normals ±y
+    pts = np.array([[0.1, -0.2, 0.0], [-0.1, -0.2, 0.0], [0.1, 0.2, 0.0], [-0.1, 0.2, 0.0]])
+    normals = np.array([[0, 1.0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, -1.0, 0]])
+    mu = np.full(4, 0.8)
+    wrench = np.r_[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+    f, err = distribute_wrench(pts, normals, mu, wrench, min_normal=0.7, max_normal=2.0)
+    n = np.sum(f * normals, 1)
+    assert err == 0.0 and np.abs(_meets(f, pts, wrench)).max() < 1e-9
+    assert n.min() >= 0.7 - 1e-9 and n.max() <= 2.0 + 1e-9
+    assert np.all(_tangential(f, normals) <= mu * n + 1e-9)  # inside the exact cone
+    # joint-torque rows: a random map, bounds around another distribution (pressing harder)
+    # that exclude the least-friction one
+    M = rng.normal(size=(6, 12))
+    other, _ = distribute_wrench(pts, normals, mu, wrench, min_normal=1.5, max_normal=2.0)
+    lo, hi = M @ other.ravel() - 0.01, M @ other.ravel() + 0.01
+    assert not np.all((M @ f.ravel() >= lo) & (M @ f.ravel() <= hi))
+    f2, _ = distribute_wrench(pts, normals, mu, wrench, min_normal=0.7, max_normal=2.0, torque_map=M, torque_bounds=(lo, hi))
+    assert np.all(M @ f2.ravel() >= lo - 1e-8) and np.all(M @ f2.ravel() <= hi + 1e-8)
+    assert np.abs(_meets(f2, pts, wrench)).max() < 1e-9
+    # too little friction to hold the weight: no exact distribution; with slack, the error
+    assert distribute_wrench(pts, normals, np.full(4, 0.1), wrench, max_normal=2.0)[0] is None
+    f3, err3 = distribute_wrench(pts, normals, np.full(4, 0.1), wrench, max_normal=2.0, slack=100.0)
+    assert err3 == pytest.approx(1.0 - 4 * 0.1 * 2.0, abs=1e-6)  # the friction at the caps holds 0.8 of it
+
+
+def test_distribute_wrench_soft_minimum_gives_way_before_friction():
+    # the CoM 1 cm inside the edge between feet 0 and 1: feet 2, 3 can carry little
+    pts = np.array([[0.0, -0.01, 0], [0.2, -0.01, 0], [0.0, 0.29, 0], [0.2, 0.29, 0]]) - [0.1, 0.0, 0.0]
+    up = np.tile([0.0, 0.0, 1.0], (4, 1))
+    w = np.r_[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+    hard, _ = distribute_wrench(pts, up, [0.7] * 4, w, min_normal=0.2)
+    soft, _ = distribute_wrench(pts, up, [0.7] * 4, w, min_normal=0.2, min_normal_cost=0.5)
+    assert hard is None or _tangential(hard, up).max() > 1e-6  # hard: only with friction, if at all
+    assert _tangential(soft, up).max() < 1e-9 and np.abs(_meets(soft, pts, w)).max() < 1e-9
+    # a foot to unload carries as little as the balance allows
+    f, _ = distribute_wrench(pts, up, [0.7] * 4, w, load_cost=[0, 0, 0, 10.0])
+    assert f[3, 2] < 1e-9
+
+
+def test_slip_velocity_is_zero_for_rolling_and_the_sliding_speed_for_sliding():
+    model = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><body name="b" pos="0 0 0.05"><freejoint/>'
+        '<geom type="sphere" size="0.05"/><site name="c"/></body></worldbody></mujoco>')
+    data = mujoco.MjData(model)
+    up = np.array([0.0, 0.0, 1.0])
+    for qvel, expected in (([0.3, 0, 0, 0, 6.0, 0], [0.0, 0.0, 0.0]),   # rolls along x: ω_y r = v_x
+                           ([0.3, 0, 0, 0, 0, 0], [0.3, 0.0, 0.0]),     # slides along x
+                           ([0, 0, 0, 0, 6.0, 0], [-0.3, 0.0, 0.0]),    # spins in place: the contact slides back
+                           ([0, 0, 0.2, 0, 0, 0], [0.0, 0.0, 0.0])):    # lifts off: nothing tangential
+        data.qvel[:] = qvel
+        mujoco.mj_forward(model, data)
+        v = slip_velocity(model, data, model.site("c").id, 0.05, up)
+        assert np.allclose(v, expected, atol=1e-12), (qvel, v)
+
+
+def test_swing_offsets_lift_the_swinging_foot_by_the_swing_height(short, sim):
+    sc, p = short
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
+    times = sample_times(p, sim)
+    off = swing_offsets(p, model, times, 0.01)
+    data = mujoco.MjData(model)
+    qpos = qpos_of(p.q)
+    for k in range(len(p.foot_of_interest)):
+        f = int(p.foot_of_interest[k])
+        free = np.where((p.step == k) & (p.stage >= 2))[0]
+        others = [j for j in range(18) if j // 3 != f]
+        assert np.all(off[:, others][p.step == k] == 0.0)  # only the foot of interest's leg
+        mid = free[np.argmin(np.abs(times[free] - 0.5 * (times[free[0] - 1] + times[free[-1]])))]
+        heights = []
+        for extra in (0.0, 1.0):
+            data.qpos[:] = qpos[mid]
+            data.qpos[7:] += extra * off[mid]
+            mujoco.mj_kinematics(model, data)
+            heights.append(data.site_xpos[model.site(f"foot_{sc.robot.leg_names[f]}").id] @ p.stance_normals[k + 1, f])
+        assert heights[1] - heights[0] == pytest.approx(0.01, abs=1e-3)  # sin(π/2) · 1 cm at mid-swing
+        assert np.all(off[free[-1], 3 * f:3 * f + 3] == pytest.approx(0.0, abs=1e-12))  # set down at the end
+
+
+def test_friction_use_script_finds_no_friction_needed_on_flat_ground(short, tmp_path):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "friction_use.py"
+    spec = importlib.util.spec_from_file_location("friction_use", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    sc, p = short
+    pio.save_plan(p, tmp_path / "plan")
+    out = tmp_path / "f.json"
+    assert script.main([str(tmp_path / "plan"), "--every", "10", "--out", str(out)]) == 0
+    steps = json.loads(out.read_text())["plans"][0]["steps"]
+    assert len(steps) == len(p.foot_of_interest)
+    assert all(s["worst"] == 0.0 for s in steps)  # the CoM inside the feet: vertical forces hold it
+    # with the normal forces capped at a sixth of the weight no stance of ≤ 6 feet holds at all
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, load_sim_config()))
+    sites = [model.site(f"foot_{leg}").id for leg in p.meta["leg_names"]]
+    from vfi_jax.sim.validate import holding_contacts
+    h = holding_contacts(p)[5]
+    assert script.least_friction(model, mujoco.MjData(model), sites, p, 5, h, 0.9 / len(h[0]), 6.0) == np.inf
 
 
 # --- the commands -------------------------------------------------------------------
@@ -339,4 +475,10 @@ def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, c
     assert script.main([str(tmp_path / "plans"), "--no-physics", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
     assert [r["verdict"] for r in d["reports"]] == ["PASS", "ERROR"]
-    assert any(line.startswith("| b-plan | ERROR |") for line in capsys.readouterr().out.splitlines())
+    assert any(line.startswith("| b-plan | — | ERROR |") for line in capsys.readouterr().out.splitlines())
+    # both replay controllers, one report each
+    assert script.main([str(tmp_path / "plans" / "a-plan"), "--controllers", "force", "servo", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert [(r["controller"], r["physics"]) for r in d["reports"]] == [("force", True), ("servo", True)]
+    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| . |")]
+    assert [row[1] for row in rows] == ["force", "servo"]  # the plan folder itself: named "."

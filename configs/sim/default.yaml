@@ -29,3 +29,13 @@ replay:
   keep_gain: 0.5           # fraction of a holding foot's gap closed per period
   keep_max_nz: 0.7         # contacts with a steeper normal (n_z ≤ this, e.g. walls) are kept pressed
   max_speed: 5.0           # m/s, a faster torso means the simulation diverged (a fall from 1 m reaches 4.4)
+control:                   # the replay's controller (vfi_jax.sim.control; docs/validation.md)
+  mode: force              # force: holding legs torque-controlled through regulated contact forces; servo: position servos + static feedforward
+  period: 0.005            # s, control update period (the torques are held in between)
+  kp: 730.0                # N/m, torso position gain (mass 4.62 kg × (2π · 2 Hz)²)
+  kd: 81.0                 # N s/m, torso velocity gain (damping ratio 0.7)
+  kr: 32.0                 # N m/rad, torso orientation gain (inertia ≈ 0.2 kg m² × (2π · 2 Hz)²)
+  kw: 3.5                  # N m s/rad, torso angular velocity gain (damping ratio 0.7)
+  min_normal: 0.05         # fraction of the weight each holding foot presses with: always on steep surfaces, elsewhere unless it would cost friction
+  steep_nz: 0.7            # surfaces with a normal of n_z ≤ this are steep (walls): gravity does not press feet on them
+  swing_height: 0.01       # m, a swinging foot is lifted up to this far off the surface it slides along in the plan

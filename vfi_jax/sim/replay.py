@@ -1,29 +1,38 @@
 """Physics replay of a saved plan in MuJoCo (part of ``vfi-jax validate``; docs/validation.md).
 
 The torso is free under gravity; the 18 position servos of the scene
-(``vfi_jax.sim.scene``: MX-64-like gain and torque limit) track the planned joint angles;
-friction is the scenario's. Nothing else holds the robot up, so the replay passes only if
-the planned stances really carry it.
+(``vfi_jax.sim.scene``: MX-64-like gain and torque limit) drive the joints; friction is the
+scenario's. Nothing else holds the robot up, so the replay passes only if the planned
+stances really carry it.
 
 Timing: the plan is a path, not a trajectory, so the replay gives sample i a duration
 max(max_j |Δθ_j| / ``joint_speed``, ‖Δp_torso‖ / ``torso_speed``, one timestep) — a slow,
-quasi-static execution, which is what the planner's static balance assumes. The servo
-targets are the planned angles interpolated linearly in time. The robot first holds the
-start posture for ``settle_s`` and at the end the final one for ``hold_s``.
+quasi-static execution, which is what the planner's static balance assumes. Targets are
+interpolated linearly in time. The robot first holds the start posture for ``settle_s``
+and at the end the final one for ``hold_s``.
 
-Two additions make it a test of the plan rather than of a naive controller (each measured,
-docs/validation.md): joint torque feedforward from a least-friction static force
-distribution of each sample (``feedforward``), and a 100 Hz loop that keeps feet on steep
-surfaces pressed ``preload`` into them (``keep_contacts`` in ``replay_checks``).
+Two controllers (``control.mode``; docs/validation.md measures both):
+
+- ``force`` (default): the balance controller of ``vfi_jax.sim.control`` — the holding
+  legs are torque-controlled so that the contact forces return the torso to the plan,
+  within the friction pyramids and the servo torque limit, feet on walls pressed with at
+  least ``min_normal`` · weight; the other legs' servos track the plan, a swinging foot
+  lifted up to ``swing_height`` off the surface it slides along (``swing_offsets``).
+- ``servo``: every servo tracks the planned angles, with a joint torque feedforward from a
+  least-friction static force distribution of each sample (``feedforward``) and a 100 Hz
+  loop that keeps feet on steep surfaces pressed ``preload`` into them (``keep_contacts``
+  in ``replay_checks``).
 
 Checks (each with its worst value and where):
 
 - ``torso_position`` / ``torso_orientation``: the simulated torso pose against the plan at
   every sample (and at the end of the hold), within ``torso_position_tol`` (m) and
   ``torso_angle_tol`` (rad).
-- ``contact_slip``: a foot that the plan keeps in contact moves at most ``slip_tol`` (m)
-  more than the plan moves it (the plan lets it roll within R_sphere), measured from
-  when that contact began (the start, or the end of the step that placed it).
+- ``contact_slip``: a foot that the plan keeps in contact slides at most ``slip_tol`` (m)
+  over its surface since that contact began (the start, or the end of the step that
+  placed it): the integral of the tangential velocity of the foot sphere's material point
+  at the contact (``slip_velocity``), so a foot sphere rolling as its tibia turns does not
+  count (its centre moves r · Δφ without sliding; 8 mm on flat_ground seed 1).
 - ``simulation``: the replay ran to its end without diverging: the state stays finite,
   MuJoCo raised no instability warning (bad qpos / qvel / qacc, on which it resets the
   state and goes on), and the torso never moved faster than ``max_speed`` (m/s; a
@@ -36,9 +45,9 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
-from scipy.optimize import linprog
 
-from vfi_jax.sim.validate import PYRAMID_EDGES, Check, holding_contacts, pyramid_wrenches, qpos_of, support_steps
+from vfi_jax.sim.control import balance_torques, distribute_wrench
+from vfi_jax.sim.validate import Check, holding_contacts, qpos_of, support_steps
 
 
 def sample_times(plan, sim) -> np.ndarray:
@@ -52,27 +61,11 @@ def sample_times(plan, sim) -> np.ndarray:
 
 def contact_forces(points, normals, mu, com_xy, weight, cap=np.inf):
     """A static force distribution (N, 3) (N) holding ``weight`` (N) with its CoM at
-    ``com_xy``, or None if there is none: each force a non-negative combination of its
-    contact normal and the 16 edges of its inscribed friction pyramid (the validator's
-    cone), each normal force ≤ ``cap`` · weight, the edge weights (the friction used)
-    as small as possible in sum. An LP (SciPy HiGHS)."""
-    W = pyramid_wrenches(points, normals, mu)  # (6, N·E) edges
-    E = PYRAMID_EDGES
-    N = len(points)
-    normal_cols = np.array([np.r_[n, np.cross(p, n)] for p, n in zip(points, normals)]).T
-    A_eq = np.c_[normal_cols, W]
-    b_eq = weight * np.array([0.0, 0.0, 1.0, com_xy[1], -com_xy[0], 0.0])
-    A_ub = b_ub = None
-    if np.isfinite(cap):  # the normal force of contact i: its normal weight + its edge weights
-        A_ub = np.c_[np.eye(N), np.kron(np.eye(N), np.ones(E))]
-        b_ub = np.full(N, cap * weight)
-    r = linprog(np.r_[np.zeros(N), np.ones(N * E)], A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq,
-                bounds=(0, None), method="highs")
-    if r.status != 0:
-        return None
-    lam = r.x[N:].reshape(N, E)
-    g = A_eq[:3, N:].T.reshape(N, E, 3)
-    return r.x[:N, None] * np.asarray(normals) + np.einsum("ie,iej->ij", lam, g)
+    ``com_xy``, or None if there is none: the least-friction distribution of
+    ``vfi_jax.sim.control.distribute_wrench``, each normal force ≤ ``cap`` · weight."""
+    pts = np.asarray(points, float) - np.r_[com_xy, 0.0]
+    f, _ = distribute_wrench(pts, normals, mu, np.r_[0.0, 0.0, 1.0, 0.0, 0.0, 0.0], max_normal=cap)
+    return None if f is None else weight * f
 
 
 def feedforward(plan, model, sim, cap=np.inf) -> tuple[np.ndarray, int]:
@@ -106,6 +99,47 @@ def feedforward(plan, model, sim, cap=np.inf) -> tuple[np.ndarray, int]:
     return np.clip(tau, -lim, lim), missing
 
 
+def slip_velocity(model, data, site, radius, normal) -> np.ndarray:
+    """(3,) m/s: the tangential velocity of the material point of a foot sphere (centre
+    at ``site``, ``radius`` m) where it touches a surface of outward unit ``normal`` —
+    what slides over the surface. A sphere rolling on a still contact point has none,
+    though its centre moves. Needs MuJoCo's velocities (``mj_forward`` / ``mj_step``)."""
+    vel = np.zeros(6)  # [angular; linear], world frame
+    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
+    (wx, wy, wz), (nx, ny, nz) = vel[:3], normal  # v + ω × (−r n), spelled out: np.cross is slow here
+    v = vel[3:] - radius * np.array([wy * nz - wz * ny, wz * nx - wx * nz, wx * ny - wy * nx])
+    return v - (v @ normal) * normal
+
+
+def swing_offsets(plan, model, times, height) -> np.ndarray:
+    """(T, 18) joint offsets (rad) that lift each swinging foot of interest ``height`` · sin(π u)
+    (m) along its target surface's normal, u going 0 → 1 over the samples where it is free
+    (transition and placement): the plan slides a foot along its surface within h of it
+    (sometimes 1 mm into it), which a real foot does with clearance, not by dragging.
+    Through each leg's damped-least-squares Jacobian at the planned posture."""
+    data = mujoco.MjData(model)
+    qpos = qpos_of(plan.q)
+    out = np.zeros((len(qpos), model.nv - 6))
+    jac = np.zeros((3, model.nv))
+    for k, (rows, _before) in enumerate(support_steps(plan)):
+        f = int(plan.foot_of_interest[k])
+        free = rows[plan.stage[rows] >= 2]
+        if len(free) == 0 or height <= 0:
+            continue
+        site = model.site(f"foot_{plan.meta['leg_names'][f]}").id
+        t0 = times[free[0] - 1] if free[0] > 0 else times[free[0]]
+        u = (times[free] - t0) / max(times[free[-1]] - t0, 1e-9)
+        for i, ui in zip(free, u):
+            data.qpos[:] = qpos[i]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
+            mujoco.mj_jacSite(model, data, jac, None, site)
+            J = jac[:, 6 + 3 * f:9 + 3 * f]
+            out[i, 3 * f:3 * f + 3] = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3),
+                                                            height * np.sin(np.pi * ui) * plan.stance_normals[k + 1, f])
+    return out
+
+
 def _angle(qa, qb):
     """Rotation angle (rad) between unit quaternions (w, x, y, z)."""
     return 2.0 * np.arccos(np.clip(abs(float(np.dot(qa, qb))), 0.0, 1.0))
@@ -122,10 +156,13 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
     times = sample_times(plan, sim)
     T = len(qpos)
     dt = model.opt.timestep
-    tau, missing = feedforward(plan, model, sim, float(scenario.params.support.max_normal_force))
+    cap = float(scenario.params.support.max_normal_force)
+    ctl = sim.control
+    force_mode = ctl["mode"] == "force"
+    tau, missing = (np.zeros((T, model.nv - 6)), 0) if force_mode else feedforward(plan, model, sim, cap)
     holding = holding_contacts(plan)
     radius = np.array([model.geom(f"{leg}_foot").size[0] for leg in legs])
-    theta = qpos[:, 7:]
+    theta = qpos[:, 7:] + (swing_offsets(plan, model, times, ctl["swing_height"]) if force_mode else 0.0)
     offset = np.zeros_like(theta[0])  # the contact-keeping loop's joint offsets
     jac = np.zeros((3, model.nv))
     every = max(1, round(rp["keep_period"] / dt))
@@ -148,6 +185,40 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
             d = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), -rp["keep_gain"] * (gap + rp["preload"]) * n)
             offset[3 * f:3 * f + 3] = np.clip(offset[3 * f:3 * f + 3] + d, -0.1, 0.1)
 
+    friction = np.array([[float(plan.meta["friction"][k]) if k >= 0 else 0.0 for k in row] for row in plan.stance_surface])
+    period = max(1, round(ctl["period"] / dt))
+    force_tau = np.zeros_like(theta[0])
+    active = list(holding[0][0])  # the torque-controlled feet of the last control update
+    lim = sim.actuator["force_limit"]
+
+    def torso_target(s):
+        """Planned torso position, orientation and velocity at plan time s."""
+        i = min(max(int(np.searchsorted(times, s, side="right")), 1), T - 1)
+        h = times[i] - times[i - 1]
+        w = min(max((s - times[i - 1]) / h, 0.0), 1.0)
+        r = (1 - w) * qpos[i - 1, 3:7] + w * qpos[i, 3:7] * (1 if qpos[i - 1, 3:7] @ qpos[i, 3:7] >= 0 else -1)
+        return ((1 - w) * qpos[i - 1, :3] + w * qpos[i, :3], r / np.linalg.norm(r),
+                (qpos[i, :3] - qpos[i - 1, :3]) / h if 0.0 < s < times[-1] else np.zeros(3))
+
+    def feet_of(i):
+        """The feet the force controller holds the robot with at sample i: the holding
+        contacts, and the foot of interest while lifting and shifting keep it on its
+        surface (eq. 11), to be unloaded."""
+        use, before, moving = holding[i]
+        if moving >= 0 and plan.stage[i] <= 1 and plan.stance_in_contact[before, moving] and moving not in use:
+            return [*use, moving]
+        return list(use)
+
+    def control(i, s):
+        """The force controller's update (``vfi_jax.sim.control``): joint torques for the
+        feet holding at sample i."""
+        _, before, moving = holding[i]
+        use = feet_of(i)
+        active[:] = use
+        force_tau[:] = balance_torques(model, data, sites, use, torso_target(s), plan.stance_normals[before],
+                                       friction[before], ctl, cap, lim,
+                                       unload=moving if moving in use else -1)[0]
+
     def command(s):
         """Sample index, servo target and feedforward torque at plan time s (linear)."""
         s = min(max(s, 0.0), times[-1])
@@ -161,17 +232,28 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
     top_speed = [0.0, 0.0]  # the torso's highest finite speed (m/s) and when (s)
     diverged = {}  # why and when the replay stopped, if it did
 
+    stepped = [0]  # physics steps so far: the control loops run every `period` / `every` of them
+
     def run_until(t_end, s_of_t):
         """Step to time t_end; False as soon as the simulation diverges."""
-        n = 0
         while data.time < t_end - 0.5 * dt:
-            i, th, tq = command(s_of_t(data.time))
-            if n % every == 0:
+            n = stepped[0]
+            s = s_of_t(data.time)
+            i, th, tq = command(s)
+            if force_mode:  # holding legs torque-controlled: their servos hold where they are
+                if n % period == 0 or feet_of(i) != active:  # and at once when a foot lifts or lands
+                    control(i, s)
+                th = th.copy()
+                for f in active:
+                    th[3 * f:3 * f + 3] = data.qpos[7 + 3 * f:10 + 3 * f]
+                tq = np.clip(force_tau, -lim, lim)
+            elif n % every == 0:
                 keep_contacts(i)
             data.ctrl[:], data.qfrc_applied[6:] = th + offset, tq
             t = data.time  # MuJoCo resets the state (time 0) on a bad qpos / qvel / qacc
             mujoco.mj_step(model, data)
-            n += 1
+            stepped[0] += 1
+            track_slip(i)
             speed = float(np.linalg.norm(data.qvel[:3]))
             if np.isfinite(speed) and speed > top_speed[0]:
                 top_speed[:] = speed, data.time
@@ -186,6 +268,18 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
                 return False
         return True
 
+    slipped = np.zeros((len(legs), 3))  # each holding foot's slip since its contact began (m)
+    slip_at = np.zeros((T, len(legs)))
+
+    def track_slip(i):
+        """Integrate each holding foot's slip velocity; a foot being moved starts afresh."""
+        use, before, moving = holding[i]
+        if moving >= 0:
+            slipped[moving] = 0.0
+        for f in use:
+            if f != moving:
+                slipped[f] += slip_velocity(model, data, sites[f], radius[f], plan.stance_normals[before, f]) * dt
+
     torso = np.full((T, 7), np.nan)
     feet = np.full((T, len(legs), 3), np.nan)
     ok = run_until(rp["settle_s"], lambda _t: 0.0)
@@ -197,6 +291,7 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
             break
         torso[i] = data.qpos[:7]
         feet[i] = data.site_xpos[sites]
+        slip_at[i] = np.linalg.norm(slipped, axis=1)
     held = ok and run_until(data.time + rp["hold_s"], lambda _t: times[-1])
     end_torso = data.qpos[:7].copy() if held else np.full(7, np.nan)
 
@@ -223,21 +318,12 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
     checks.append(Check("torso_orientation", worst_a <= rp["torso_angle_tol"], worst_a, rp["torso_angle_tol"], "rad",
                         where_a, "simulated torso orientation to the plan's"))
 
-    # slip: each contact's simulated displacement since its contact began, less the
-    # displacement the plan itself gives it (within R_sphere) over the same interval
-    anchor_sim, anchor_plan = feet[0].copy(), plan.foot_positions[0].copy()
+    # slip: how far each contact's material point slid since the contact began (rolling excluded)
     worst, where = 0.0, {}
-    for k, (rows, before) in enumerate(support_steps(plan)):
-        moving = plan.foot_of_interest[k]
-        for f in range(len(legs)):
-            if f == moving or not plan.stance_in_contact[before, f] or len(rows) == 0:
-                continue
-            d = np.linalg.norm((feet[rows, f] - anchor_sim[f]) - (plan.foot_positions[rows, f] - anchor_plan[f]), axis=1)
-            j = int(np.argmax(d))
-            if d[j] > worst:
-                worst, where = float(d[j]), {"sample": int(rows[j]), "step": k, "foot": legs[f]}
-        if len(rows):
-            anchor_sim[moving], anchor_plan[moving] = feet[rows[-1], moving], plan.foot_positions[rows[-1], moving]
+    for i, (use, _before, moving) in enumerate(holding):
+        for f in use:
+            if f != moving and slip_at[i, f] > worst:
+                worst, where = float(slip_at[i, f]), {"sample": i, "step": int(plan.step[i]), "foot": legs[f]}
     checks.append(Check("contact_slip", worst <= rp["slip_tol"], worst, rp["slip_tol"], "m", where,
-                        "a planned contact's simulated motion since its contact began, beyond the plan's"))
+                        "how far a planned contact slid over its surface since its contact began"))
     return checks, {"time": times, "torso": torso, "feet": feet}

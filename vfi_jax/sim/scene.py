@@ -50,6 +50,8 @@ SIM_SCHEMA = cfg.Record({
     "replay": cfg.Record({k: _P for k in (
         "joint_speed", "torso_speed", "settle_s", "hold_s", "torso_position_tol", "torso_angle_tol",
         "slip_tol", "preload", "keep_period", "keep_gain", "keep_max_nz", "max_speed")}),
+    "control": cfg.Record({"mode": cfg.Str(("servo", "force")), "period": _P, "kp": _NN, "kd": _NN,
+                           "kr": _NN, "kw": _NN, "min_normal": _NN, "steep_nz": _P, "swing_height": _NN}),
 })
 
 
@@ -61,13 +63,14 @@ class SimConfig:
     actuator: dict
     kinematic: dict
     replay: dict
+    control: dict
 
 
 def load_sim_config(path=None) -> SimConfig:
     """The scene / validation settings (the built-in file if ``path`` is None); a bad file
     raises ``ConfigError`` naming it and the key."""
     d = cfg.load(path if path is not None else cfg.packaged(*SIM_CONFIG), SIM_SCHEMA)
-    return SimConfig(**{k: {kk: float(vv) for kk, vv in v.items()} for k, v in d.items()})
+    return SimConfig(**{k: {kk: vv if isinstance(vv, str) else float(vv) for kk, vv in v.items()} for k, v in d.items()})
 
 
 def scene_name(s: str) -> str:

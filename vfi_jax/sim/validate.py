@@ -95,17 +95,17 @@ def holding_contacts(plan):
 
 def pyramid_wrenches(points, normals, mu, edges=PYRAMID_EDGES):
     """(6, N·edges): [g; p × g] of each edge g = n + μ (cos θ t1 + sin θ t2) of each
-    contact's inscribed friction pyramid (unit weight: m g = 1)."""
-    cols = []
-    for p, n, m in zip(points, normals, mu):
-        h = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-        t1 = np.cross(h, n)
-        t1 /= np.linalg.norm(t1)
-        t2 = np.cross(n, t1)
-        for th in 2 * np.pi * np.arange(edges) / edges:
-            g = n + m * (np.cos(th) * t1 + np.sin(th) * t2)
-            cols.append(np.r_[g, np.cross(p, g)])
-    return np.array(cols).T
+    contact's inscribed friction pyramid (unit weight: m g = 1), contact-major."""
+    p = np.asarray(points, float).reshape(-1, 3)
+    n = np.asarray(normals, float).reshape(-1, 3)
+    h = np.where(np.abs(n[:, 2:]) < 0.9, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
+    t1 = np.cross(h, n)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    th = 2 * np.pi * np.arange(edges) / edges
+    m = np.asarray(mu, float).reshape(-1, 1, 1)
+    g = n[:, None] + m * (np.cos(th)[None, :, None] * t1[:, None] + np.sin(th)[None, :, None] * t2[:, None])
+    return np.concatenate([g, np.cross(p[:, None], g)], axis=2).reshape(-1, 6).T
 
 
 def balance_margin(com_xy, points, normals, mu, cap=np.inf):
