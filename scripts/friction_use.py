@@ -21,7 +21,7 @@ import numpy as np
 
 from vfi_jax import io as pio
 from vfi_jax import machine as vm
-from vfi_jax.sim.control import distribute_wrench
+from vfi_jax.sim.control import distribute_wrench, force_to_torque
 from vfi_jax.sim.report import plan_scenario
 from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 from vfi_jax.sim.validate import holding_contacts, qpos_of
@@ -35,11 +35,7 @@ def least_friction(model, data, sites, plan, i, holding, cap, torque_limit, tol=
     mujoco.mj_forward(model, data)
     weight = float(np.sum(model.body_mass)) * -model.opt.gravity[2]
     gravity = data.qfrc_bias[6:]
-    jac = np.zeros((3, model.nv))
-    jt = np.zeros((model.nv - 6, 3 * len(use)))
-    for a, h in enumerate(use):
-        mujoco.mj_jacSite(model, data, jac, None, sites[h])
-        jt[:, 3 * a:3 * a + 3] = jac[:, 6:].T
+    jt = force_to_torque(model, data, [sites[h] for h in use])
     mu = np.array([float(plan.meta["friction"][s]) for s in plan.stance_surface[before, use]])
     pts = data.site_xpos[[sites[u] for u in use]] - data.subtree_com[model.body("torso").id]
     limits = {} if not np.isfinite(torque_limit) else dict(
@@ -51,9 +47,9 @@ def least_friction(model, data, sites, plan, i, holding, cap, torque_limit, tol=
 
     if not holds(1.0):
         return np.inf
-    lo, hi = 0.0, 1.0
     if holds(0.0):
         return 0.0
+    lo, hi = 0.0, 1.0
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if holds(mid) else (mid, hi)

@@ -50,8 +50,8 @@ def distribute_wrench(points, normals, mu, wrench, min_normal=None, max_normal=N
     normals = np.asarray(normals, float)
     W = pyramid_wrenches(points, normals, mu)  # (6, N·E)
     n_f, n_s = N + N * E, 12 if slack is not None else 0
-    soft = (np.isfinite(np.broadcast_to(np.asarray(min_normal_cost, float), (N,)))
-            if min_normal is not None and min_normal_cost is not None else np.zeros(N, bool))
+    short_cost = np.broadcast_to(np.asarray(np.inf if min_normal_cost is None else min_normal_cost, float), (N,))
+    soft = np.isfinite(short_cost) & (min_normal is not None)
     # x = [a (N), λ (N·E), s+ s− (the wrench error, if slack), σ (N: how far N_i is short of min_normal)]
     nx = n_f + n_s + N
     col = lambda m, at=0: np.c_[np.zeros((len(m), at)), m, np.zeros((len(m), nx - at - m.shape[1]))]  # noqa: E731
@@ -61,7 +61,7 @@ def distribute_wrench(points, normals, mu, wrench, min_normal=None, max_normal=N
         A_eq += col(np.c_[np.eye(6), -np.eye(6)], n_f)
     load = np.c_[np.eye(N), np.kron(np.eye(N), np.ones(E))]  # (N, n_f): N_i
     cost = np.r_[np.zeros(N), np.ones(N * E), np.full(n_s, float(slack or 0.0)),
-                 np.where(soft, np.broadcast_to(np.asarray(min_normal_cost if soft.any() else 0.0, float), (N,)), 0.0)]
+                 np.where(soft, short_cost, 0.0)]
     if load_cost is not None:
         cost[:n_f] += np.asarray(load_cost, float) @ load
     rows, rhs = [], []
@@ -96,6 +96,17 @@ def _rotation_error(q_target, q):
     return v
 
 
+def force_to_torque(model, data, sites) -> np.ndarray:
+    """(nv − 6, 3N): the joint torques J_iᵀ f_i of forces f_i (N, 3) stacked, at the N
+    ``sites`` (MuJoCo's site Jacobians at ``data``'s posture; the free joint's rows left out)."""
+    jac = np.zeros((3, model.nv))
+    out = np.zeros((model.nv - 6, 3 * len(sites)))
+    for a, site in enumerate(sites):
+        mujoco.mj_jacSite(model, data, jac, None, site)
+        out[:, 3 * a:3 * a + 3] = jac[:, 6:].T
+    return out
+
+
 def balance_torques(model, data, sites, holding, target, normals, mu, settings, cap, torque_limit, unload=-1):
     """Joint torques (nv − 6,) N m and the L1 wrench error (in weights) of one control
     update: the wrench that returns the torso to ``target`` distributed over the holding
@@ -120,11 +131,7 @@ def balance_torques(model, data, sites, holding, target, normals, mu, settings, 
     gravity = data.qfrc_bias[6:].copy()
     if not holding:
         return gravity, np.inf
-    jac = np.zeros((3, model.nv))
-    jt = np.zeros((model.nv - 6, 3 * len(holding)))  # stacked foot forces → joint torques
-    for a, h in enumerate(holding):
-        mujoco.mj_jacSite(model, data, jac, None, sites[h])
-        jt[:, 3 * a:3 * a + 3] = jac[:, 6:].T
+    jt = force_to_torque(model, data, [sites[h] for h in holding])
     lifting = np.array([h == unload for h in holding])
     steep = normals[holding, 2] <= settings["steep_nz"]  # walls: gravity does not press these feet on
     args = dict(min_normal=np.where(lifting, 0.0, min(settings["min_normal"], cap)),
