@@ -23,14 +23,53 @@ import vfi_jax  # noqa: F401, E402  (enables float64)
 
 
 @pytest.fixture(scope="session")
-def flat():
-    """(scenario, plan) of flat_ground, seed 0: planned once for the whole session
-    (test_planner and test_sim check it)."""
+def flat(tmp_path_factory, worker_id):
+    """(scenario, plan) of flat_ground, seed 0: planned once for the whole test run
+    (test_planner and test_sim check it). Under pytest-xdist the first worker to ask plans
+    and saves it in the run's shared temporary folder; the others load it (a lossless
+    round trip, test_saved_plan_round_trips) instead of planning it again."""
+    from filelock import FileLock
+
+    from vfi_jax import io as pio
     from vfi_jax import scenario as scm
     from vfi_jax.planner import plan
 
     sc = scm.load_scenario("flat_ground")
-    return sc, plan(sc, seed=0)
+    shared = tmp_path_factory.getbasetemp()
+    if worker_id != "master":  # each worker's base folder lies in the run's own folder
+        shared = shared.parent
+    with FileLock(str(shared / "flat_plan.lock")):
+        if (shared / "flat_plan" / "plan.npz").exists():
+            return sc, pio.load_plan(shared / "flat_plan")
+        p = plan(sc, seed=0)
+        pio.save_plan(p, shared / "flat_plan")
+    return sc, p
+
+
+def _memory_maps() -> int:
+    """How many memory regions this process maps (0 where /proc is missing)."""
+    try:
+        with open(f"/proc/{os.getpid()}/maps") as f:
+            return sum(1 for _ in f)
+    except OSError:
+        return 0
+
+
+@pytest.fixture(autouse=True)
+def _drop_compiled_programs():
+    """Drop JAX's compiled programs once a worker maps more than 20,000 memory regions.
+    Each XLA:CPU executable maps a few, and a worker that compiles for many tests otherwise
+    passes Linux's vm.max_map_count (65,530) and segfaults in its next compile (seen on a
+    2-core CI VM: 52,000 maps when test_planner's wall_walking compile crashed; test_qp
+    alone reaches 45,000)."""
+    yield
+    if _memory_maps() > 20_000:
+        import gc
+
+        import jax
+
+        jax.clear_caches()
+        gc.collect()
 
 
 @pytest.fixture

@@ -101,13 +101,6 @@ def test_self_consistency_check_catches_a_moved_foot(flat):
         check_plan(sc, type(p)(**bad))
 
 
-def test_same_seed_same_plan(flat):
-    sc, p = flat
-    again = plan(sc, seed=0)
-    for name in p.ARRAYS:
-        np.testing.assert_array_equal(getattr(again, name), getattr(p, name), err_msg=name)
-
-
 def test_saved_plan_round_trips(flat, tmp_path):
     _, p = flat
     pio.save_plan(p, tmp_path)
@@ -122,7 +115,7 @@ def test_saved_plan_round_trips(flat, tmp_path):
     assert back.meta["device"]["platform"] == jax.devices()[0].platform
 
 
-def test_cli_plan_writes_all_files(tmp_path, capsys):
+def test_cli_plan_writes_all_files_and_the_same_seed_gives_the_same_plan(flat, tmp_path, capsys):
     out = tmp_path / "run"
     rc = cli.main(["plan", "--seed", "0", "--out", str(out), "-q"])
     assert rc == 0
@@ -131,6 +124,10 @@ def test_cli_plan_writes_all_files(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "REACHED_GOAL" in text and "stance changes" in text and "QP solves" in text
     assert not [f for f in out.iterdir() if f.name.startswith(".plan-")]
+    # the embedded default is flat_ground: planned again here, seed 0 gives the same plan
+    again, (_, p) = pio.load_plan(out), flat
+    for name in p.ARRAYS:
+        np.testing.assert_array_equal(getattr(again, name), getattr(p, name), err_msg=name)
 
 
 def test_unreachable_goal_is_a_failed_plan(tmp_path):

@@ -31,6 +31,9 @@ def sim():
     return load_sim_config()
 
 
+KINEMATIC_CHECKS = ["contact_drift", "contact_on_surface", "penetration", "joint_limits", "unit_quaternion", "balance"]
+
+
 def _failed(report):
     return {c["name"] for c in report["checks"] if not c["passed"]}
 
@@ -131,19 +134,12 @@ def test_balance_margin_hand_cases_and_sign_against_an_oracle_lp(rng):
 # --- the validator on a real plan ---------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def flat_report(flat, sim):
+def test_the_flat_ground_plan_passes_validation(flat, sim):
     sc, p = flat
-    return validate_plan(p, sc, sim, physics=True)
-
-
-def test_the_flat_ground_plan_passes_validation_and_the_physics_replay(flat_report):
-    assert flat_report["verdict"] == "PASS", flat_report["summary"]
-    names = [c["name"] for c in flat_report["checks"]]
-    assert names == ["contact_drift", "contact_on_surface", "penetration", "joint_limits", "unit_quaternion",
-                     "balance", "simulation", "torso_position", "torso_orientation", "contact_slip"]
-    assert _check(flat_report, "balance")["worst"] > 0.0  # strictly inside
-    assert 0.0 < _check(flat_report, "simulation")["worst"] < 0.2  # the torso's top speed (m/s)
+    report = validate_plan(p, sc, sim, physics=False)
+    assert report["verdict"] == "PASS", report["summary"]
+    assert [c["name"] for c in report["checks"]] == KINEMATIC_CHECKS
+    assert _check(report, "balance")["worst"] > 0.0  # strictly inside
 
 
 def _corrupted(p, **arrays):
@@ -164,9 +160,15 @@ def short(flat):
     return sc, _corrupted(p, **samples, **per_step, **stances)
 
 
-def test_the_short_plan_is_valid(short, sim):
+def test_the_first_two_steps_pass_the_physics_replay(short, sim):
+    """The whole flat plan's replay is scripts/validate_all.py's (docs/validation.md); CI
+    replays its first two steps: a lift, a swing and a placement of two feet."""
     sc, p = short
-    assert validate_plan(p, sc, sim, physics=False)["verdict"] == "PASS"
+    report = validate_plan(p, sc, sim, physics=True)
+    assert report["verdict"] == "PASS", report["summary"]
+    assert [c["name"] for c in report["checks"]] == KINEMATIC_CHECKS + [
+        "simulation", "torso_position", "torso_orientation", "contact_slip"]
+    assert 0.0 < _check(report, "simulation")["worst"] < 0.2  # the torso's top speed (m/s)
 
 
 def _mid_contact_foot(p):

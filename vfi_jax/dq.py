@@ -23,25 +23,37 @@ values and gradients are finite at zero rotation and at the identity.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 # ----------------------------------------------------------------------------------
 # Quaternions (..., 4)
 # ----------------------------------------------------------------------------------
 
 
+def _hamilton_tensor():
+    """Structure constants H ``(4, 4, 4)`` of the Hamilton product: (ab)_k = Σ_ij a_i b_j H_ijk.
+    Row i holds e_i b as a signed permutation of b (e_0 = 1, e_1 = î, e_2 = ĵ, e_3 = k̂)."""
+    perm = [[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]]
+    sign = [[1, 1, 1, 1], [-1, 1, -1, 1], [-1, 1, 1, -1], [-1, -1, 1, 1]]
+    h = np.zeros((4, 4, 4))
+    for i in range(4):
+        for k in range(4):
+            h[i, perm[i][k], k] = sign[i][k]
+    return h
+
+
+_HAMILTON = _hamilton_tensor()
+
+
 def qmul(a, b):
-    """Hamilton product ab of quaternions ``(..., 4)``."""
-    a0, a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    b0, b1, b2, b3 = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return jnp.stack(
-        [
-            a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
-            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
-        ],
-        axis=-1,
-    )
+    """Hamilton product ab of quaternions ``(..., 4)``.
+
+    One outer product and one reduction against the structure tensor instead of sixteen
+    scalar products: the kinematics traces this hundreds of times under vmap and jvp, and
+    the short form makes ``kinematics_and_jacobians`` 3× faster to trace and 2× faster to
+    compile, with the same run time (``docs/robot.md``, ``scripts/bench_compile.py``)."""
+    ab = a[..., :, None] * b[..., None, :]
+    return jnp.sum(ab[..., None] * jnp.asarray(_HAMILTON, ab.dtype), axis=(-3, -2))
 
 
 def qconj(a):

@@ -499,12 +499,17 @@ def _kinematics_and_jacobians_single(robot: Robot, q):
     return value, jac
 
 
+@jax.jit
 def kinematics_and_jacobians(robot: Robot, q) -> tuple[Kinematics, Kinematics]:
     """``(forward_kinematics(robot, q), J)`` where every field of J is ∂field/∂q with a
     trailing axis of size n_q, e.g. ``J.feet`` (*batch, n_legs, 3, n_q) and ``J.com``
     (*batch, 3, n_q). Forward-mode autodiff exploiting that each leg depends only on the
     torso coordinates and its own joints; equal to ``jax.jacfwd`` of
     ``forward_kinematics`` (tested), several times cheaper. Vmapped over the batch.
+
+    Jitted, so that the posture generator's several calls inside its loops, vmaps and
+    compaction levels trace it once (``docs/robot.md``: tracing ``posture.expand`` took
+    98 s without, 38 s with).
 
     Quaternion columns 0–3 are ambient partials: ``J q̇`` is meaningful only for
     ⟨ṙ, r⟩ = 0 (constraint (12)); see the module docstring.
