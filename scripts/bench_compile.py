@@ -21,6 +21,8 @@ process):
 Prints a table and writes JSON (machine, versions, dtype float64).
 
     python scripts/bench_compile.py --out benchmarks/compile_cpu.json
+    python scripts/bench_compile.py --cases kinematics --batch 65536 --variants library scalar_qmul \
+        --out benchmarks/compile_gpu_kinematics.json        # on a GPU: does the short form cost run time?
 """
 
 from __future__ import annotations
@@ -85,7 +87,7 @@ def _stages(fn, args, repeats: int) -> dict:
             "call_s": statistics.median(calls), "output": out}
 
 
-def _kinematics_case():
+def _kinematics_case(batch: int):
     import jax
     import jax.numpy as jnp
 
@@ -93,12 +95,12 @@ def _kinematics_case():
     from vfi_jax.robot import load_robot, random_configuration
 
     robot = load_robot()
-    q = random_configuration(robot, jax.random.PRNGKey(0), (1024,))
+    q = random_configuration(robot, jax.random.PRNGKey(0), (batch,))
     kin = jax.jit(lambda r, x: posture.kinematics_and_jacobians(r, x))
     return kin, (robot, jnp.asarray(q))
 
 
-def _expand_case():
+def _expand_case(batch: int):
     import jax
     import jax.numpy as jnp
 
@@ -115,15 +117,18 @@ def _expand_case():
     return pm._expand, args
 
 
-def _child(variant: str, repeats: int) -> dict:
+CASES = ("kinematics", "expand")
+
+
+def _child(variant: str, repeats: int, cases, batch: int) -> dict:
     import numpy as np
 
     import vfi_jax  # noqa: F401  (float64)
 
     _apply(variant)
     out = {}
-    for name, case in (("kinematics", _kinematics_case), ("expand", _expand_case)):
-        fn, args = case()
+    for name in cases:
+        fn, args = {"kinematics": _kinematics_case, "expand": _expand_case}[name](batch)
         r = _stages(fn, args, repeats)
         res = r.pop("output")
         if name == "kinematics":
@@ -137,23 +142,26 @@ def _child(variant: str, repeats: int) -> dict:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
+    ap.add_argument("--cases", nargs="+", choices=CASES, default=list(CASES))
+    ap.add_argument("--batch", type=int, default=1024, help="configurations of the kinematics case")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="benchmarks/compile_cpu.json")
     ap.add_argument("--child", choices=VARIANTS, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        print(json.dumps(_child(args.child, args.repeats)))
+        print(json.dumps(_child(args.child, args.repeats, args.cases, args.batch)))
         return
 
     from vfi_jax import machine as vm
 
     rows = []
     for variant in args.variants:
-        done = subprocess.run([sys.executable, __file__, "--child", variant, "--repeats", str(args.repeats)],
-                              check=True, capture_output=True, text=True)
+        cmd = [sys.executable, __file__, "--child", variant, "--repeats", str(args.repeats),
+               "--batch", str(args.batch), "--cases", *args.cases]
+        done = subprocess.run(cmd, check=True, capture_output=True, text=True)
         res = json.loads(done.stdout.strip().splitlines()[-1])
         for case, r in res.items():
-            rows.append({"variant": variant, "case": case, **r})
+            rows.append({"variant": variant, "case": case, "batch": args.batch if case == "kinematics" else 9, **r})
             print(f"{variant:22s} {case:10s} trace {r['trace_s']:7.1f} s  lower {r['lower_s']:6.1f} s  "
                   f"compile {r['compile_s']:7.1f} s  ops {r['stablehlo_ops']:6d}  call {r['call_s']:7.3f} s",
                   flush=True)

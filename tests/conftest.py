@@ -57,13 +57,14 @@ def _memory_maps() -> int:
 
 @pytest.fixture(autouse=True)
 def _drop_compiled_programs():
-    """Drop JAX's compiled programs once a worker maps more than 20,000 memory regions.
+    """Drop JAX's compiled programs once a worker maps more than 40,000 memory regions.
     Each XLA:CPU executable maps a few, and a worker that compiles for many tests otherwise
     passes Linux's vm.max_map_count (65,530) and segfaults in its next compile (seen on a
     2-core CI VM: 52,000 maps when test_planner's wall_walking compile crashed; test_qp
-    alone reaches 45,000)."""
+    alone reaches 45,000). Not lower: clearing within a module makes its later tests
+    compile again."""
     yield
-    if _memory_maps() > 20_000:
+    if _memory_maps() > 40_000:
         import gc
 
         import jax

@@ -29,6 +29,7 @@ def test_notebook_is_stored_without_outputs(name):
 def test_notebook_runs_top_to_bottom(name, tmp_path, monkeypatch):
     monkeypatch.setenv("VFI_JAX_NOTEBOOK_OUT", str(tmp_path / "out"))
     monkeypatch.setenv("MUJOCO_GL", "egl")
+    monkeypatch.setenv("VFI_JAX_NOTEBOOK_QUICK", "1")  # small settings (the notebooks read it)
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]

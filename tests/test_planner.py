@@ -101,6 +101,23 @@ def test_self_consistency_check_catches_a_moved_foot(flat):
         check_plan(sc, type(p)(**bad))
 
 
+def test_first_steps_is_a_plan_of_its_own(flat):
+    sc, p = flat
+    K = len(p.witness_q)
+    cut = p.first_steps(2)
+    check_plan(sc, cut)
+    assert len(cut.witness_q) == 2 and cut.stance_points.shape == (3, 6, 3) and cut.meta["first_steps"] == 2
+    rows = np.flatnonzero(p.step < 2)
+    np.testing.assert_array_equal(cut.q, p.q[rows])
+    assert rows[-1] + 1 < len(p.q) and p.step[rows[-1] + 1] == 2  # it ends where step 2 begins
+    whole = p.first_steps(K)
+    for name in p.ARRAYS:
+        np.testing.assert_array_equal(getattr(whole, name), getattr(p, name), err_msg=name)
+    for k in (0, K + 1):
+        with pytest.raises(ValueError, match="first_steps"):
+            p.first_steps(k)
+
+
 def test_saved_plan_round_trips(flat, tmp_path):
     _, p = flat
     pio.save_plan(p, tmp_path)

@@ -43,6 +43,9 @@ def _take(res, i):
     return jax.tree.map(lambda a: a[i], res)
 
 
+_FK = jax.jit(jax.vmap(forward_kinematics, in_axes=(None, 0)))
+
+
 def _check_trajectory(res, foot, surface, stance=STANCE):
     """Every sample: other feet within R_sphere of their stance points, CoM in the right
     support polygon, no primitive through a face, joint limits, unit quaternion."""
@@ -50,7 +53,7 @@ def _check_trajectory(res, foot, surface, stance=STANCE):
     T = int(res.length)
     traj = np.asarray(res.trajectory[:T])
     stage = np.asarray(res.trajectory_stage[:T])
-    kin = jax.vmap(lambda q: forward_kinematics(ROBOT, q))(jnp.asarray(traj))
+    kin = jax.tree.map(lambda a: a[:T], _FK(ROBOT, res.trajectory))  # padded: one compile for all calls
     feet = np.asarray(kin.feet)
     others = [k for k in range(6) if k != foot and bool(stance.in_contact[k])]
     drift = np.linalg.norm(feet[:, others] - np.asarray(stance.feet)[others], axis=-1)

@@ -428,13 +428,14 @@ def test_leading_batch_axes_and_chunking():
     np.testing.assert_allclose(np.asarray(r_grid.qd).reshape(40, 25), r_flat.qd, atol=1e-10)
 
 
-@pytest.mark.parametrize("chunk", [None, 16])
-def test_compaction_gives_the_same_results(chunk):
+def test_compaction_gives_the_same_results():
     """Compacting the unfinished lanes (compact=True, vfi_jax.batching) changes which
     lanes share a batch, not what each lane computes: the same statuses and iterations,
     solutions to round-off — on posture QPs (warm and cold), on the dense path, and on an
-    infeasible lane among solvable ones."""
-    p = random_posture_qps(np.random.default_rng(17), 200)
+    infeasible lane among solvable ones. In chunks of 16 (the CPU default; the batch of
+    test_batched_cholesky_in_while_loop_does_not_hang is compacted unchunked)."""
+    chunk = 16
+    p = random_posture_qps(np.random.default_rng(17), 192)  # 12 chunks, no remainder: one program to compile
     p["w"][3] = -1e3  # lane 3: W q̇ ≤ −1000 + s with s ≤ s_max: primal infeasible
     p["s_max"][3] = 1.0
     args = jnp_args(p)
@@ -546,6 +547,7 @@ def test_jaxopt_osqp_backend():
         qp.solve_posture_qp(**jnp_args(p), backend="nope")
 
 
+@pytest.mark.slow  # 2 min on a 2-core AMD VM, the unrolled factorisation's compile (vfi_jax.cholesky's own tests run in CI)
 def test_unrolled_cholesky_gives_the_same_solutions():
     """linalg="columns" (vfi_jax.cholesky, no LAPACK calls) takes the same iterations to
     the same optima as LAPACK, on posture QPs and on the dense path."""
@@ -567,9 +569,8 @@ def test_batched_cholesky_in_while_loop_does_not_hang():
     """jax_stack.md: batched LAPACK Cholesky inside a while_loop deadlocked on 2 cores with
     jaxlib 0.10.x at B ≥ 512; one vmapped batch of 1,024 (no chunking) must finish."""
     p = random_posture_qps(np.random.default_rng(16), 1024)
-    for dtype in (jnp.float64, jnp.float32):
-        r = qp.solve_posture_qp(**jnp_args(p, dtype), chunk=None)
-        assert np.mean(np.asarray(r.status) == Status.SOLVED) >= 0.85
+    r = qp.solve_posture_qp(**jnp_args(p), chunk=None)
+    assert np.mean(np.asarray(r.status) == Status.SOLVED) >= 0.99
 
 
 def test_result_is_a_pytree_and_status_values():

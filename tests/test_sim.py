@@ -153,11 +153,7 @@ def short(flat):
     """The flat plan cut after its first two steps (a valid plan: the corruption tests
     validate it in a few seconds instead of the whole plan's LPs)."""
     sc, p = flat
-    rows = p.step < 2
-    per_step = {k: getattr(p, k)[:2] for k in ("witness_q", "foot_of_interest", "surface_of_interest", "move")}
-    stances = {k: getattr(p, k)[:3] for k in ("stance_points", "stance_in_contact", "stance_surface", "stance_normals")}
-    samples = {k: getattr(p, k)[rows] for k in ("q", "step", "stage", "foot_positions", "com")}
-    return sc, _corrupted(p, **samples, **per_step, **stances)
+    return sc, p.first_steps(2)
 
 
 def test_the_first_two_steps_pass_the_physics_replay(short, sim):

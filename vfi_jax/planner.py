@@ -395,6 +395,22 @@ class Plan:
     def reached_goal(self) -> bool:
         return bool(self.meta["reached_goal"])
 
+    def first_steps(self, k: int) -> "Plan":
+        """The plan cut after its first ``k`` executed steps (1 ≤ k ≤ K): their samples, k
+        witnesses and moves, k + 1 stances — itself a valid plan, e.g. to replay the start
+        of a long one in physics. ``meta`` is copied with ``first_steps: k`` added; its
+        counts and status still describe the whole plan."""
+        K = len(self.witness_q)
+        if not 1 <= k <= K:
+            raise ValueError(f"first_steps: expected 1 ≤ k ≤ {K} (the plan's steps), got {k}")
+        rows = self.step < k
+        per_sample = ("q", "step", "stage", "foot_positions", "com")
+        per_step = ("witness_q", "foot_of_interest", "surface_of_interest", "move")
+        cut = {n: getattr(self, n)[rows] for n in per_sample}
+        cut.update({n: getattr(self, n)[:k] for n in per_step})
+        cut.update({n: getattr(self, n)[:k + 1] for n in self.ARRAYS if n not in cut})
+        return Plan(**cut, meta=dict(self.meta, first_steps=k))
+
 
 def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, progress=None, **overrides) -> Plan:
     """Plan a scenario (a :class:`Scenario`, a built-in name or a YAML path) from the start
