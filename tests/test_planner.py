@@ -193,3 +193,14 @@ def test_backing_up_gets_wall_walking_seed_4_out_of_its_dead_ends():
     # after the last back-up the robot makes progress again
     assert np.any(p.move[backups[-1] + 1:] == Move.PROGRESS)
     check_plan(sc, p)
+
+
+@pytest.mark.slow  # ~3 min on 2 cores: 80 s compile + 90 s plan
+def test_gap_crossing_seed_0_reaches_the_goal():
+    """Regression: with the QP's shifted retries returning their last iterate, every first
+    call of this plan failed TAU_MIN and it ended DEAD_END at its start (docs/qp.md,
+    "The retries are speculative"); it reaches the goal, self-consistent."""
+    sc = scm.load_scenario("gap_crossing")
+    p = plan(sc, seed=0)
+    assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
+    check_plan(sc, p)

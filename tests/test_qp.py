@@ -252,6 +252,33 @@ def test_non_finite_steps_are_retried_with_growing_shifts_up_to_sqrt_eps(dtype, 
         assert int(it) == retries + 1  # the failures, each one iteration
 
 
+def test_retries_that_run_out_of_iterations_return_the_iterate_before_the_first_failure():
+    """The shifted retries are speculative. On gap_crossing seed 0 they turned placement
+    QPs that stopped one step short of convergence (NUMERICAL_ERROR, an iterate the
+    posture generator uses) into MAX_ITER runs with worse iterates: all six first calls
+    failed TAU_MIN and the plan ended DEAD_END at its start. So a lane whose retries end
+    at the cap returns the iterate before its first non-finite step, with
+    NUMERICAL_ERROR. Here the stub's first step fails and the retries would need more
+    iterations than the cap allows: the result is the starting point."""
+    rng = np.random.default_rng(8)
+    n, m = 6, 4
+    M = rng.normal(size=(n, n))
+    P, q, C = M @ M.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n))
+    lo, hi = np.r_[np.full(m, -1.0), np.full(n, -np.inf)], np.r_[np.full(m, 1.0), np.full(n, np.inf)]
+    args = [jnp.asarray(a) for a in (q, np.zeros((0, n)), np.zeros(0), lo, hi)]
+    x0 = jnp.asarray(rng.normal(size=n) * 0.1)
+    clean = qp._ipm(qp._Dense(jnp.asarray(P), jnp.asarray(C)), *args, x0, 1e-9, 50, 0.0)
+    assert int(clean[5]) == Status.SOLVED
+    kkt = _FailingUntilShifted(jnp.asarray(P), jnp.asarray(C), threshold=1e-14)
+    cap = int(clean[4]) + 1  # the retries need clean + 2 or more (the test above)
+    x, _, _, _, it, st = qp._ipm(kkt, *args, x0, 1e-9, cap, 0.0)
+    assert int(st) == Status.NUMERICAL_ERROR and int(it) == cap
+    np.testing.assert_array_equal(np.asarray(x), np.asarray(x0))  # the warm start: before the first failure
+    x, _, _, _, it, st = qp._ipm(kkt, *args, x0, 1e-9, 50, 0.0)  # with room, the retries' solution
+    assert int(st) == Status.SOLVED
+    np.testing.assert_allclose(x, clean[0], atol=1e-8)
+
+
 def test_padded_rows_change_nothing():
     p = random_posture_qps(np.random.default_rng(3), 8)
     pad = 16
@@ -383,7 +410,9 @@ def test_restart_solves_problems_the_cap_stopped_and_leaves_the_others_alone():
     off = qp.solve_posture_qp(**jnp_args(p))
     on = qp.solve_posture_qp(**jnp_args(p), restart=True)
     st_off, st_on = np.asarray(off.status), np.asarray(on.status)
-    stopped = np.flatnonzero(st_off == Status.MAX_ITER)
+    # stopped by the cap: MAX_ITER, or NUMERICAL_ERROR where shifted retries ran into it
+    # (such a lane returns its iterate from before the retries)
+    stopped = np.flatnonzero((st_off != Status.SOLVED) & (np.asarray(off.iterations) >= 50))
     assert np.all(st_off[11:] == Status.SOLVED) and np.all(stopped < 11) and len(stopped) >= 5
     solved = stopped[st_on[stopped] == Status.SOLVED]
     assert set(stopped[~no_interior[stopped]]) <= set(solved)

@@ -264,9 +264,10 @@ class _IPM:
     the Newton system (an inexact Newton step: the residuals are exact, so the iterates
     still converge to the solution of the unregularised problem).
 
-    The iteration state is a carry (state, res, it, done, shift): the iterate
+    The iteration state is a carry (state, res, it, done, shift, saved): the iterate
     (x, y, z_u, z_l, t_u, t_l), its residuals and status, the iterations taken, whether
-    the status is final, and the dynamic diagonal shift. An ``_IPM`` is a pytree (its
+    the status is final, the dynamic diagonal shift, and (iterate, flag) the iterate
+    before the first non-finite step, if there was one. An ``_IPM`` is a pytree (its
     arrays, computed once, are leaves), so the loop takes it as its operand.
 
     ``robust`` (static; the restart of ``_ipm``): each step adds one round of iterative
@@ -454,15 +455,16 @@ class _IPM:
         zl = jnp.where(dn, theta**2 / tl, 0)
         state = (x, jnp.zeros(self.b.shape, dtype), zu, zl, tu, tl)
         res = self.residuals(state)
-        return state, res, jnp.int32(0), res["status"] != Status.MAX_ITER, jnp.zeros((), dtype)
+        saved = (state, jnp.zeros((), bool))
+        return state, res, jnp.int32(0), res["status"] != Status.MAX_ITER, jnp.zeros((), dtype), saved
 
     def active(self, carry):
-        _, _, it, done, _ = carry
+        _, _, it, done, _, _ = carry
         return (~done) & (it < self.max_iter)
 
     def step(self, carry):
         """One iteration (of an ``active`` carry)."""
-        state, res, it, _, shift = carry
+        state, res, it, _, shift, saved = carry
         up, dn, eps = self.up, self.dn, self.eps
         x, y, zu, zl, tu, tl = state
         solve = self.factor(jnp.where(up, zu / tu, 0) + jnp.where(dn, zl / tl, 0), shift)
@@ -491,8 +493,11 @@ class _IPM:
         # exact, so only the step is inexact); past max_shift the lane gives up. A retry
         # counts as an iteration. After a finite step the shift falls 100× (to 0 below its
         # first value): a shift kept on slows convergence (measured: a relative shift of
-        # 2e-11 in every step stalls a 6-variable QP at MAX_ITER that solves in 9 without)
+        # 2e-11 in every step stalls a 6-variable QP at MAX_ITER that solves in 9 without).
+        # The retries are speculative: the iterate before the first failure is kept
+        # (``saved``) and returned by ``finish`` unless they end with a final status.
         finite = jnp.isfinite(sum(jnp.sum(v) for v in new) + jnp.sum(new_res["r_d"]))
+        saved = _select(~finite & ~saved[1], (state, jnp.ones((), bool)), saved)
         first = _FIRST_SHIFT_EPS * eps
         new_shift = jnp.where(finite, jnp.where(shift > first, shift / 100.0, 0.0),
                               jnp.maximum(100.0 * shift, first))
@@ -501,14 +506,19 @@ class _IPM:
         new_state = _select(finite, new, state)
         new_res = _select(finite, new_res, res)
         new_res["status"] = status.astype(jnp.int32)
-        return new_state, new_res, it + 1, status != Status.MAX_ITER, new_shift
+        return new_state, new_res, it + 1, status != Status.MAX_ITER, new_shift, saved
 
     def finish(self, carry):
-        """(x, y, z_u, z_l, iterations, status); a start that is already non-finite (its
-        factorisation broke) returns zeros."""
-        (x, y, zu, zl, _, _), res, it, _, _ = carry
+        """(x, y, z_u, z_l, iterations, status). A lane whose shifted retries (``step``)
+        ended at the iteration cap or gave up returns the iterate before its first
+        non-finite step, with ``NUMERICAL_ERROR`` — what it would have returned without
+        retries; a start that is already non-finite (its factorisation broke) returns zeros."""
+        state, res, it, _, _, (saved_state, failed) = carry
+        unfinished = (res["status"] == Status.MAX_ITER) | (res["status"] == Status.NUMERICAL_ERROR)
+        revert = failed & unfinished
+        (x, y, zu, zl, _, _) = _select(revert, saved_state, state)
         finite = _all_finite(x, y, zu, zl)
-        status = jnp.where(finite, res["status"], Status.NUMERICAL_ERROR).astype(jnp.int32)
+        status = jnp.where(finite & ~revert, res["status"], Status.NUMERICAL_ERROR).astype(jnp.int32)
         x, y, zu, zl = (jnp.where(finite, v, 0) for v in (x, y, zu, zl))
         return x, y, zu, zl, it, status
 
@@ -533,7 +543,8 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0, compact=True, restart=Fa
     ``vfi_jax.batching.while_loop``: vmapped, the unfinished lanes are gathered into
     smaller batches as the others finish (same results; docs/qp.md, "Compaction").
 
-    With ``restart`` a problem stopped by the cap (``MAX_ITER``) is solved once more, warm
+    With ``restart`` a problem stopped by the cap (``MAX_ITER``; also one whose shifted
+    retries ran into it, which ``finish`` reports ``NUMERICAL_ERROR``) is solved once more, warm
     from its last iterate, by the robust steps (``_IPM.refined`` and ``_IPM.centred``) for
     up to max_iter more iterations; its iterations count both runs. The others are
     untouched, bit for bit (docs/qp.md, "The restart")."""
@@ -548,9 +559,9 @@ def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0, compact=True, restart=Fa
     if restart:
         again = carry[1]["status"] == Status.MAX_ITER
         robust = ipm.robust_copy()
-        state, res, _, done, shift = robust.start(carry[0][0])
-        state, res, it, _, shift = loop(robust, (state, res, jnp.int32(0), done | ~again, shift))
-        carry = _select(again, (state, res, carry[2] + it, carry[3], shift), carry)
+        state, res, _, done, shift, saved = robust.start(carry[0][0])
+        state, res, it, _, shift, saved = loop(robust, (state, res, jnp.int32(0), done | ~again, shift, saved))
+        carry = _select(again, (state, res, carry[2] + it, carry[3], shift, saved), carry)
     return ipm.finish(carry)
 
 
