@@ -194,3 +194,29 @@ def test_constraint_margins_hold_along_a_trajectory_and_catch_a_sunk_torso(resul
         assert np.all(np.asarray(g)[:T] <= 1e-9), name
     bad = {k: v[T:] for k, v in m.items()}
     assert float(bad["collision"][0]) > 0 and float(bad["no_sliding"][0]) > 0
+
+
+def test_friction_margin_shrinks_the_support_polygons_only_where_friction_holds_the_robot(results):
+    """friction_margin κ: a call's support polygons (Π_with, Π_without) come from κ μ. With
+    L1 on the wall (the wall call's stance), the wall foot's normal force must be met by
+    floor friction, so κ = 0.3 gives a strictly smaller polygon inside κ = 1's; on flat
+    ground vertical forces suffice and the polygons are the same."""
+    import dataclasses
+
+    wall_stance = _take(results, 6).stance
+    assert int(wall_stance.surface[0]) == WALL
+    prepare = jax.jit(pm._prepare)
+    polys = {}
+    for kappa in (1.0, 0.3):
+        problem = pm.Problem(ROBOT, PROBLEM.env, PROBLEM.guide, dataclasses.replace(PARAMS, friction_margin=kappa))
+        for name, stance in (("wall", wall_stance), ("flat", STANCE)):
+            polys[kappa, name] = prepare(problem, stance, jnp.asarray(3), jnp.asarray(FLOOR)).without_foi
+    for name in ("wall", "flat"):
+        assert bool(polys[1.0, name].feasible) and bool(polys[0.3, name].feasible), name
+    full, tight = polys[1.0, "wall"], polys[0.3, "wall"]
+    assert float(tight.area) < 0.95 * float(full.area), (float(tight.area), float(full.area))
+    # every vertex of the κ = 0.3 polygon lies inside the κ = 1 polygon
+    verts = np.asarray(tight.vertices)[np.asarray(tight.mask)]
+    verts = jnp.asarray(np.c_[verts, np.zeros(len(verts))])
+    assert np.all(np.asarray(jax.vmap(lambda v: support.com_margin(full, v))(verts)) <= 1e-6)
+    np.testing.assert_allclose(float(polys[0.3, "flat"].area), float(polys[1.0, "flat"].area), rtol=1e-6)

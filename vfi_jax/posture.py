@@ -77,6 +77,7 @@ class PostureParams:
     r_sphere: float = 4e-3  # R_sphere, no-sliding radius (m); feet may sink this far
     foot_clearance: float = 0.01  # extra clearance between feet in (9) (m)
     balance_margin: float = 5e-3  # CoM kept this far inside the support polygon (m)
+    friction_margin: float = 1.0  # κ: support polygons use κ μ, so a stance never needs more than κ of the friction (ours)
     tilt_max: float = 0.35  # maximum torso tilt from the guide's orientation (rad)
     tilt_buffer: float = 0.01  # (rad)
     contact_height: float = 2e-3  # h of (17): the placed foot centre within h of π_con (m); ≤ R_sphere/√3 (see load)
@@ -214,7 +215,7 @@ def _foot_plane(env: Environment, surface, radius):
 def _prepare(problem: Problem, stance: Stance, foot, surface) -> _Call:
     p = problem.params
     n_legs = stance.feet.shape[0]
-    mu = problem.env.friction[jnp.clip(stance.surface, 0)]
+    mu = p.friction_margin * problem.env.friction[jnp.clip(stance.surface, 0)]
     contact_pts = stance.feet - problem.robot.foot_radius[:, None] * stance.normals
     with_foi = support_polygon(contact_pts, stance.normals, stance.in_contact, mu, p.support)
     without = stance.in_contact & ~_feet_onehot(foot, n_legs)
@@ -660,6 +661,7 @@ _F, _P, _I = cfg.Float(), cfg.Float(positive=True), cfg.Int(min=1)
 _POSTURE_FIELDS = {
     "eta_d": _P, "b_d": _P, "d_safe": cfg.Float(min=0.0), "r_sphere": _P,
     "foot_clearance": cfg.Float(min=0.0), "balance_margin": cfg.Float(min=0.0),
+    "friction_margin": cfg.Float(positive=True, max=1.0),
     "tilt_max": cfg.Float(positive=True, max=3.14159), "tilt_buffer": _P, "contact_height": _P,
     "tau_max": _P, "tau_min": _P, "delta_tau": _P, "tau_eta": cfg.Float(positive=True, max=1.0),
     "task_speed": _P, "lam": cfg.Float(min=0.0), "alpha": cfg.Float(min=0.0), "beta": cfg.Float(min=0.0),

@@ -11,6 +11,7 @@ posture:
   r_sphere: 0.004       # R_sphere of (11): a contact foot stays this close to its stance point (m)
   foot_clearance: 0.01  # extra distance between two foot spheres in (9) (m)
   balance_margin: 0.005 # the CoM is kept this far inside the support polygon (m)
+  friction_margin: 1.0  # κ ≤ 1: support polygons from κ μ, a stance needs at most κ of the friction (ours)
   tilt_max: 0.35        # max angle of each torso axis from the guide's orientation (14) (rad)
   tilt_buffer: 0.01     # buffer of (14) (rad)
   contact_height: 0.002 # h of (17): a placed foot centre lies within h of the contact plane (m);
