@@ -228,18 +228,26 @@ class _FailingUntilShifted(qp._Dense):
         return broken
 
 
+def _small_box_qp(dtype):
+    """A 6-variable QP with 4 two-sided rows for the retry tests: P, C (NumPy), the
+    remaining ``_ipm`` arguments (q, A, b, lo, hi) in ``dtype``, and the generator after
+    its draws."""
+    rng = np.random.default_rng(8)
+    n, m = 6, 4
+    M = rng.normal(size=(n, n))
+    P, q, C = M @ M.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n))
+    lo, hi = np.r_[np.full(m, -1.0), np.full(n, -np.inf)], np.r_[np.full(m, 1.0), np.full(n, np.inf)]
+    return P, C, [jnp.asarray(a, dtype) for a in (q, np.zeros((0, n)), np.zeros(0), lo, hi)], rng
+
+
 @pytest.mark.parametrize("dtype, threshold, status, retries", [
     (jnp.float64, 1e-14, Status.SOLVED, 2),  # shifts 2.2e-15, then 2.2e-13 ≥ 1e-14
     (jnp.float64, 1e-7, Status.NUMERICAL_ERROR, 4),  # the next shift, 2.2e-7, is past √ε
     (jnp.float32, 1e-30, Status.NUMERICAL_ERROR, 0),  # float32 gives up at once
 ])
 def test_non_finite_steps_are_retried_with_growing_shifts_up_to_sqrt_eps(dtype, threshold, status, retries):
-    rng = np.random.default_rng(8)
-    n, m = 6, 4
-    M = rng.normal(size=(n, n))
-    P, q, C = M @ M.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n))
-    lo, hi = np.r_[np.full(m, -1.0), np.full(n, -np.inf)], np.r_[np.full(m, 1.0), np.full(n, np.inf)]
-    args = [jnp.asarray(a, dtype) for a in (q, np.zeros((0, n)), np.zeros(0), lo, hi)]
+    P, C, args, _ = _small_box_qp(dtype)
+    n = P.shape[0]
     clean = qp._ipm(qp._Dense(jnp.asarray(P, dtype), jnp.asarray(C, dtype)), *args,
                     jnp.zeros(n, dtype), 1e-9 if dtype == jnp.float64 else 1e-4, 50, 0.0)
     kkt = _FailingUntilShifted(jnp.asarray(P, dtype), jnp.asarray(C, dtype), threshold=threshold)
@@ -260,12 +268,8 @@ def test_retries_that_run_out_of_iterations_return_the_iterate_before_the_first_
     at the cap returns the iterate before its first non-finite step, with
     NUMERICAL_ERROR. Here the stub's first step fails and the retries would need more
     iterations than the cap allows: the result is the starting point."""
-    rng = np.random.default_rng(8)
-    n, m = 6, 4
-    M = rng.normal(size=(n, n))
-    P, q, C = M @ M.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n))
-    lo, hi = np.r_[np.full(m, -1.0), np.full(n, -np.inf)], np.r_[np.full(m, 1.0), np.full(n, np.inf)]
-    args = [jnp.asarray(a) for a in (q, np.zeros((0, n)), np.zeros(0), lo, hi)]
+    P, C, args, rng = _small_box_qp(jnp.float64)
+    n = P.shape[0]
     x0 = jnp.asarray(rng.normal(size=n) * 0.1)
     clean = qp._ipm(qp._Dense(jnp.asarray(P), jnp.asarray(C)), *args, x0, 1e-9, 50, 0.0)
     assert int(clean[5]) == Status.SOLVED
