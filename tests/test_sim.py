@@ -278,7 +278,7 @@ def test_a_mujoco_instability_warning_fails_the_simulation_check(short, sim, mon
     if mode == "servo":
         monkeypatch.setattr(replay, "feedforward", lambda plan, *a, **k: (np.full((len(plan.q), 18), np.nan), 0))
     else:
-        monkeypatch.setattr(replay, "balance_torques", lambda model, *a, **k: (np.full(model.nv - 6, np.nan), 0.0))
+        monkeypatch.setattr(replay, "balance_torques", lambda model, d, sites, holding, *a, **k: (np.full(model.nv - 6, np.nan), 0.0, np.ones(len(holding))))
     checks, _ = replay.replay_checks(p, model, sc, sim)
     s = next(c for c in checks if c.name == "simulation")
     assert not s.passed and s.where["cause"] == "warning mjWARN_BADQACC"
@@ -348,6 +348,83 @@ def test_distribute_wrench_soft_minimum_gives_way_before_friction():
     # a foot to unload carries as little as the balance allows
     f, _ = distribute_wrench(pts, up, [0.7] * 4, w, load_cost=[0, 0, 0, 10.0])
     assert f[3, 2] < 1e-9
+
+
+def test_balance_torques_reports_the_normal_forces_of_its_distribution(short, sim):
+    from vfi_jax.sim.control import balance_torques
+
+    sc, p = short
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_of(p.q[0])
+    mujoco.mj_forward(model, data)
+    sites = [model.site(f"foot_{leg}").id for leg in p.meta["leg_names"]]
+    target = (data.qpos[:3].copy(), data.qpos[3:7].copy(), np.zeros(3))  # hold still: the weight alone
+    tau, err, normal = balance_torques(model, data, sites, list(range(6)), target, p.stance_normals[0],
+                                       np.full(6, 0.7), sim.control, 1.0, 6.0)
+    assert err < 1e-9 and normal.shape == (6,) and normal.min() > -1e-12
+    assert normal.sum() == pytest.approx(1.0, abs=1e-6)  # flat floor, no friction: they carry the weight
+    # the torques are g(q) − Σ J_iᵀ f_i of those forces: forces from the torques, per leg
+    weight = float(np.sum(model.body_mass)) * -model.opt.gravity[2]
+    jac = np.zeros((3, model.nv))
+    for f in range(6):
+        mujoco.mj_jacSite(model, data, jac, None, sites[f])
+        J = jac[:, 6 + 3 * f:9 + 3 * f]
+        force = np.linalg.solve(J.T, data.qfrc_bias[6 + 3 * f:9 + 3 * f] - tau[3 * f:3 * f + 3])
+        assert force @ p.stance_normals[0, f] == pytest.approx(weight * normal[f], abs=1e-6)
+
+
+@pytest.mark.parametrize("load", [0.0, 1.0])
+def test_holding_legs_the_force_controller_leaves_unloaded_hold_their_feet(short, sim, monkeypatch, load):
+    """A holding leg given (almost) no normal force is servo-held: its targets keep the
+    foot where it was when it went light, pressed ``preload`` into its surface (a
+    torque-controlled leg with nothing to push would be limp and its foot would wander);
+    a loaded one is torque-controlled, its servo told to stay where it is."""
+    from vfi_jax.sim import replay
+
+    sc, p = short
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
+    real = replay.balance_torques
+    monkeypatch.setattr(replay, "balance_torques", lambda model, d, sites, holding, *a, **k: (
+        *real(model, d, sites, holding, *a, **k)[:2], np.full(len(holding), load)))
+    use, before, moving = replay.holding_contacts(p)[1]  # settling commands sample 0 → 1's start
+    feet = [f for f in use if f != moving]
+    sites = [model.site(f"foot_{p.meta['leg_names'][f]}").id for f in feet]
+    seen = []
+
+    class Enough(Exception):
+        pass
+
+    step_real = mujoco.mj_step
+
+    def step(m, d):  # each step's servo targets, joint angles and held feet, 0.2 s of settling
+        seen.append((d.ctrl.copy(), d.qpos.copy(), d.site_xpos[sites].copy()))
+        if len(seen) == 200:
+            raise Enough
+        step_real(m, d)
+
+    monkeypatch.setattr(replay.mujoco, "mj_step", step)
+    with pytest.raises(Enough):
+        replay.replay_checks(p, model, sc, sim)
+    joints = [3 * f + j for f in feet for j in range(3)]
+    ctrl, qpos = np.array([c for c, _, _ in seen]), np.array([q for _, q, _ in seen])
+    if load >= sim.control["hold_below"]:
+        assert np.abs(ctrl[:, joints] - qpos[:, 7:][:, joints]).max() < 1e-12
+        return
+    assert np.abs(ctrl[:, joints] - qpos[:, 7:][:, joints]).max() > 1e-4  # not torque-controlled
+    # the first targets put each foot preload into its surface, where it stood (MuJoCo FK)
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos[0]
+    data.qpos[7:] = ctrl[0]
+    mujoco.mj_kinematics(model, data)
+    for j, f in enumerate(feet):
+        n = p.stance_normals[before, f]
+        moved = data.site_xpos[sites[j]] - seen[0][2][j]
+        assert moved @ n == pytest.approx(-sim.replay["preload"], abs=2e-4)
+        assert np.linalg.norm(moved - (moved @ n) * n) < 2e-4
+    # and the held feet stay put while the robot settles on them
+    drift = np.array([s[2] for s in seen]) - seen[0][2]
+    assert np.linalg.norm(drift, axis=-1).max() < 2e-3
 
 
 def test_slip_velocity_is_zero_for_rolling_and_the_sliding_speed_for_sliding():

@@ -37,5 +37,6 @@ control:                   # the replay's controller (vfi_jax.sim.control; docs/
   kr: 32.0                 # N m/rad, torso orientation gain (inertia ≈ 0.2 kg m² × (2π · 2 Hz)²)
   kw: 3.5                  # N m s/rad, torso angular velocity gain (damping ratio 0.7)
   min_normal: 0.05         # fraction of the weight each holding foot presses with: always on steep surfaces, elsewhere unless it would cost friction
+  hold_below: 0.025        # fraction of the weight: a holding foot given less normal force is held where it is by its servos, not left on a limp leg
   steep_nz: 0.7            # surfaces with a normal of n_z ≤ this are steep (walls): gravity does not press feet on them
   swing_height: 0.01       # m, a swinging foot is lifted up to this far off the surface it slides along in the plan

@@ -8,8 +8,9 @@ orientation error, plus the weight), distributes that wrench over the holding co
 limit, each normal force at least ``min_normal`` · weight — on walls always, elsewhere
 where that costs no friction — as little friction as possible), and turns the forces into
 joint torques τ = g(q) − Σ J_iᵀ f_i. The legs that hold are torque-controlled (the replay
-tells their position servos to stay where they are); the other legs track the plan with
-their servos, gravity compensated. So the contact forces are the controller's, not
+tells their position servos to stay where they are), except those the distribution leaves
+(almost) unloaded, whose servos hold their feet (a leg with no force to push is limp);
+the other legs track the plan with their servos, gravity compensated. So the contact forces are the controller's, not
 whatever the servos' compliance leaves, and a wall contact stays loaded.
 
 The LP's fixed weights, per unit of force in weights (m g = 1): friction 1, a shortfall
@@ -108,9 +109,10 @@ def force_to_torque(model, data, sites) -> np.ndarray:
 
 
 def balance_torques(model, data, sites, holding, target, normals, mu, settings, cap, torque_limit, unload=-1):
-    """Joint torques (nv − 6,) N m and the L1 wrench error (in weights) of one control
-    update: the wrench that returns the torso to ``target`` distributed over the holding
-    feet (``distribute_wrench``), τ = g(q) − Σ J_iᵀ f_i.
+    """Joint torques (nv − 6,) N m, the L1 wrench error (in weights) and each holding
+    foot's normal force (len(holding),) in weights, of one control update: the wrench that
+    returns the torso to ``target`` distributed over the holding feet
+    (``distribute_wrench``), τ = g(q) − Σ J_iᵀ f_i.
 
     ``sites`` the foot site ids, ``holding`` the indices of the holding feet, ``target``
     (p (3,), r (4,), v (3,)) the planned torso pose and velocity now, ``normals`` (6, 3)
@@ -130,7 +132,7 @@ def balance_torques(model, data, sites, holding, target, normals, mu, settings, 
     torque = settings["kr"] * _rotation_error(target[1], r) - settings["kw"] * omega
     gravity = data.qfrc_bias[6:].copy()
     if not holding:
-        return gravity, np.inf
+        return gravity, np.inf, np.zeros(0)
     jt = force_to_torque(model, data, [sites[h] for h in holding])
     lifting = np.array([h == unload for h in holding])
     steep = normals[holding, 2] <= settings["steep_nz"]  # walls: gravity does not press these feet on
@@ -143,4 +145,4 @@ def balance_torques(model, data, sites, holding, target, normals, mu, settings, 
                                torque_bounds=((gravity - torque_limit) / weight, (gravity + torque_limit) / weight), **args)
     if f is None:  # gravity alone past the limit: distribute without the torque rows
         f, err = distribute_wrench(pts, normals[holding], mu[holding], wrench, **args)
-    return gravity - jt @ (weight * f.ravel()), err
+    return gravity - jt @ (weight * f.ravel()), err, np.einsum("ij,ij->i", f, normals[holding])

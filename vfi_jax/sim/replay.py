@@ -16,8 +16,10 @@ Two controllers (``control.mode``; docs/validation.md measures both):
 - ``force`` (default): the balance controller of ``vfi_jax.sim.control`` — the holding
   legs are torque-controlled so that the contact forces return the torso to the plan,
   within the friction pyramids and the servo torque limit, feet on walls pressed with at
-  least ``min_normal`` · weight; the other legs' servos track the plan, a swinging foot
-  lifted up to ``swing_height`` off the surface it slides along (``swing_offsets``).
+  least ``min_normal`` · weight; a holding foot the distribution leaves (almost) unloaded,
+  below ``hold_below`` · weight, would hang from a limp leg and wander, so its servos hold
+  it instead; the other legs' servos track the plan, a swinging foot lifted up to
+  ``swing_height`` off the surface it slides along (``swing_offsets``).
 - ``servo``: every servo tracks the planned angles, with a joint torque feedforward from a
   least-friction static force distribution of each sample (``feedforward``) and a 100 Hz
   loop that keeps feet on steep surfaces pressed ``preload`` into them (``keep_contacts``
@@ -188,7 +190,10 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
     friction = np.array([[float(plan.meta["friction"][k]) if k >= 0 else 0.0 for k in row] for row in plan.stance_surface])
     period = max(1, round(ctl["period"] / dt))
     force_tau = np.zeros_like(theta[0])
-    active = list(holding[0][0])  # the torque-controlled feet of the last control update
+    active = list(holding[0][0])  # the holding feet of the last control update
+    servo_held = []  # those it gave less than ``hold_below`` · weight: servo-held, not limp
+    anchor = {}  # each servo-held foot's site position when it went light (m)
+    hold = np.zeros_like(theta[0])  # their servo targets (rad)
     lim = sim.actuator["force_limit"]
 
     def torso_target(s):
@@ -215,9 +220,18 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
         _, before, moving = holding[i]
         use = feet_of(i)
         active[:] = use
-        force_tau[:] = balance_torques(model, data, sites, use, torso_target(s), plan.stance_normals[before],
-                                       friction[before], ctl, cap, lim,
-                                       unload=moving if moving in use else -1)[0]
+        force_tau[:], _, normal = balance_torques(model, data, sites, use, torso_target(s), plan.stance_normals[before],
+                                                  friction[before], ctl, cap, lim,
+                                                  unload=moving if moving in use else -1)
+        servo_held[:] = [f for f, n in zip(use, normal) if n < ctl["hold_below"]]
+        for f in [f for f in anchor if f not in servo_held]:
+            del anchor[f]
+        for f in servo_held:  # servo targets that keep the foot where it was when it went light
+            anchor.setdefault(f, data.site_xpos[sites[f]].copy())
+            mujoco.mj_jacSite(model, data, jac, None, sites[f])
+            J = jac[:, 6 + 3 * f:9 + 3 * f]  # damped least squares, as in keep_contacts
+            d = anchor[f] - data.site_xpos[sites[f]] - rp["preload"] * plan.stance_normals[before, f]
+            hold[3 * f:3 * f + 3] = data.qpos[7 + 3 * f:10 + 3 * f] + J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), d)
 
     def command(s):
         """Sample index, servo target and feedforward torque at plan time s (linear)."""
@@ -240,12 +254,12 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
             n = stepped[0]
             s = s_of_t(data.time)
             i, th, tq = command(s)
-            if force_mode:  # holding legs torque-controlled: their servos hold where they are
+            if force_mode:  # loaded holding legs torque-controlled: their servos hold where they are
                 if n % period == 0 or feet_of(i) != active:  # and at once when a foot lifts or lands
                     control(i, s)
                 th = th.copy()
-                for f in active:
-                    th[3 * f:3 * f + 3] = data.qpos[7 + 3 * f:10 + 3 * f]
+                for f in active:  # a leg with (almost) no load would be limp: its servo holds the foot
+                    th[3 * f:3 * f + 3] = hold[3 * f:3 * f + 3] if f in servo_held else data.qpos[7 + 3 * f:10 + 3 * f]
                 tq = np.clip(force_tau, -lim, lim)
             elif n % every == 0:
                 keep_contacts(i)

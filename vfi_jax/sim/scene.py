@@ -51,7 +51,8 @@ SIM_SCHEMA = cfg.Record({
         "joint_speed", "torso_speed", "settle_s", "hold_s", "torso_position_tol", "torso_angle_tol",
         "slip_tol", "preload", "keep_period", "keep_gain", "keep_max_nz", "max_speed")}),
     "control": cfg.Record({"mode": cfg.Str(("servo", "force")), "period": _P, "kp": _NN, "kd": _NN,
-                           "kr": _NN, "kw": _NN, "min_normal": _NN, "steep_nz": _P, "swing_height": _NN}),
+                           "kr": _NN, "kw": _NN, "min_normal": _NN, "hold_below": _NN, "steep_nz": _P,
+                           "swing_height": _NN}),
 })
 
 
