@@ -22,6 +22,8 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 from vfi_jax import machine as vm
 
 
@@ -106,7 +108,7 @@ def main(argv=None) -> int:
     out = {"machine": vm.device(), "versions": vm.versions(("vfi_jax", "jax", "numpy", "scipy", "mujoco")),
            "dtypes": sorted({str(r.get("dtype")) for r in reports}), "reports": reports}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(out, indent=1, default=str) + "\n")
+    Path(args.out).write_text(json.dumps(out, indent=1, default=lambda o: o.item() if isinstance(o, np.generic) else str(o)) + "\n")
     print(f"wrote {args.out}: {sum(r['verdict'] == 'PASS' for r in reports)} of {len(reports)} pass")
     return 0
 

@@ -541,6 +541,7 @@ def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, c
     d = json.loads(out.read_text())
     assert [Path(r["plan"]).name for r in d["reports"]] == ["a-plan", "b-plan"]
     assert all(r["verdict"] == "PASS" and not r["physics"] for r in d["reports"])
+    assert all(c["passed"] is True for r in d["reports"] for c in r["checks"])  # JSON booleans, not "True"
     assert d["versions"]["mujoco"] == mujoco.__version__ and d["dtypes"] == [p.meta["dtype"]]
     out_lines = capsys.readouterr().out.splitlines()
     rows = [line for line in out_lines if line.startswith("| a-plan")]
