@@ -10,8 +10,9 @@ where that costs no friction — as little friction as possible), and turns the 
 joint torques τ = g(q) − Σ J_iᵀ f_i. The legs that hold are torque-controlled (the replay
 tells their position servos to stay where they are), except those the distribution leaves
 (almost) unloaded, whose servos hold their feet (a leg with no force to push is limp);
-the other legs track the plan with their servos, gravity compensated. So the contact forces are the controller's, not
-whatever the servos' compliance leaves, and a wall contact stays loaded.
+the other legs track the plan with their servos, gravity compensated. So the contact
+forces are the controller's, not whatever the servos' compliance leaves, and a wall
+contact stays loaded.
 
 The LP's fixed weights, per unit of force in weights (m g = 1): friction 1, a shortfall
 of a floor foot's ``min_normal`` 0.5 (cheaper than friction: near a support edge the
