@@ -113,6 +113,16 @@ def slip_velocity(model, data, site, radius, normal) -> np.ndarray:
     return v - (v @ normal) * normal
 
 
+def leg_step(model, data, site, f, move) -> np.ndarray:
+    """(3,) rad: the joint change of leg ``f`` that moves its foot ``site`` by ``move`` (3,)
+    m, through the leg's damped-least-squares Jacobian (stretched legs are singular).
+    Needs ``data``'s kinematics for the posture."""
+    jac = np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jac, None, site)
+    J = jac[:, 6 + 3 * f:9 + 3 * f]
+    return J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), move)
+
+
 def swing_offsets(plan, model, times, height) -> np.ndarray:
     """(T, 18) joint offsets (rad) that lift each swinging foot of interest ``height`` · sin(π u)
     (m) along its target surface's normal, u going 0 → 1 over the samples where it is free
@@ -122,7 +132,6 @@ def swing_offsets(plan, model, times, height) -> np.ndarray:
     data = mujoco.MjData(model)
     qpos = qpos_of(plan.q)
     out = np.zeros((len(qpos), model.nv - 6))
-    jac = np.zeros((3, model.nv))
     for k, (rows, _before) in enumerate(support_steps(plan)):
         f = int(plan.foot_of_interest[k])
         free = rows[plan.stage[rows] >= 2]
@@ -135,10 +144,7 @@ def swing_offsets(plan, model, times, height) -> np.ndarray:
             data.qpos[:] = qpos[i]
             mujoco.mj_kinematics(model, data)
             mujoco.mj_comPos(model, data)
-            mujoco.mj_jacSite(model, data, jac, None, site)
-            J = jac[:, 6 + 3 * f:9 + 3 * f]
-            out[i, 3 * f:3 * f + 3] = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3),
-                                                            height * np.sin(np.pi * ui) * plan.stance_normals[k + 1, f])
+            out[i, 3 * f:3 * f + 3] = leg_step(model, data, site, f, height * np.sin(np.pi * ui) * plan.stance_normals[k + 1, f])
     return out
 
 
@@ -166,7 +172,6 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
     radius = np.array([model.geom(f"{leg}_foot").size[0] for leg in legs])
     theta = qpos[:, 7:] + (swing_offsets(plan, model, times, ctl["swing_height"]) if force_mode else 0.0)
     offset = np.zeros_like(theta[0])  # the contact-keeping loop's joint offsets
-    jac = np.zeros((3, model.nv))
     every = max(1, round(rp["keep_period"] / dt))
     data.qpos[:] = qpos[0]
     mujoco.mj_forward(model, data)
@@ -182,9 +187,7 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
                 offset[3 * f:3 * f + 3] = 0.0
                 continue
             gap = (data.site_xpos[sites[f]] - plan.stance_points[before, f]) @ n - radius[f]
-            mujoco.mj_jacSite(model, data, jac, None, sites[f])
-            J = jac[:, 6 + 3 * f:9 + 3 * f]  # damped least squares: stretched legs are singular
-            d = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), -rp["keep_gain"] * (gap + rp["preload"]) * n)
+            d = leg_step(model, data, sites[f], f, -rp["keep_gain"] * (gap + rp["preload"]) * n)
             offset[3 * f:3 * f + 3] = np.clip(offset[3 * f:3 * f + 3] + d, -0.1, 0.1)
 
     friction = np.array([[float(plan.meta["friction"][k]) if k >= 0 else 0.0 for k in row] for row in plan.stance_surface])
@@ -228,10 +231,8 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
             del anchor[f]
         for f in servo_held:  # servo targets that keep the foot where it was when it went light
             anchor.setdefault(f, data.site_xpos[sites[f]].copy())
-            mujoco.mj_jacSite(model, data, jac, None, sites[f])
-            J = jac[:, 6 + 3 * f:9 + 3 * f]  # damped least squares, as in keep_contacts
             d = anchor[f] - data.site_xpos[sites[f]] - rp["preload"] * plan.stance_normals[before, f]
-            hold[3 * f:3 * f + 3] = data.qpos[7 + 3 * f:10 + 3 * f] + J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), d)
+            hold[3 * f:3 * f + 3] = data.qpos[7 + 3 * f:10 + 3 * f] + leg_step(model, data, sites[f], f, d)
 
     def command(s):
         """Sample index, servo target and feedforward torque at plan time s (linear)."""
