@@ -4,10 +4,12 @@
     python scripts/plan_all.py --scenarios flat_ground --horizons 1 2 3 --seeds 0 1 2
     python scripts/plan_all.py --plans-dir out/plans            # also keep every plan (for `validate`)
     python scripts/plan_all.py --jsonl out/exp.jsonl --label h1  # one line per plan, as it finishes
+    python scripts/plan_all.py --scenarios chimney_walking --timeout 1e9 --max-calls 700  # a load-independent budget
 
 Each row: scenario, seed, horizon, status, executed steps, stance changes (lift + place
 = 2), planning time (compile time excluded and listed separately: one compile per
-scenario and batch size, shared by its plans), posture calls and QP solves. The JSON
+scenario and batch size, shared by its plans), posture calls and QP solves, and the two
+budgets the plan ran under (``timeout_s``, ``max_posture_calls``). The JSON
 holds the rows plus the machine, versions, device and dtype (benchmarks/plan_all_*.json).
 ``--jsonl`` appends each row, with ``label``, machine and versions, to a JSONL file as
 soon as its plan ends, so an interrupted experiment keeps what it finished; that is the
@@ -52,6 +54,9 @@ def main():
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     ap.add_argument("--horizons", type=int, nargs="+", default=[1])
     ap.add_argument("--timeout", type=float, default=None, help="per-plan wall-clock limit (s); default: the scenario's")
+    ap.add_argument("--max-calls", type=int, default=None,
+                    help="per-plan posture-call budget (CALL_LIMIT): unlike --timeout it does not depend on "
+                         "the machine's load; default: the scenario's (none)")
     ap.add_argument("--batch-size", type=int, default=None, help="posture calls per compiled expand (default: the scenario's)")
     ap.add_argument("--plans-dir", default=None, help="save each plan under DIR/<scenario>-h<k>-s<seed>/")
     ap.add_argument("--out", default="benchmarks/plan_all_cpu.json")
@@ -72,11 +77,14 @@ def main():
                 extra = {} if a.timeout is None else {"timeout_s": a.timeout}
                 if a.batch_size is not None:
                     extra["batch_size"] = a.batch_size
+                if a.max_calls is not None:
+                    extra["max_posture_calls"] = a.max_calls
                 p = planner.plan(sc, seed=seed, horizon=k, **extra)
                 m = p.meta
                 row = {key: m[key] for key in ("scenario", "seed", "horizon", "status", "reached_goal", "n_steps",
                                               "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
                                               "compile_time_s", "n_posture_calls", "n_qp_solves", "final_goal_error")}
+                row.update({key: m["search"][key] for key in ("timeout_s", "max_posture_calls")})
                 rows.append(row)
                 if a.jsonl:
                     with open(a.jsonl, "a") as f:

@@ -147,19 +147,23 @@ def test_cli_plan_writes_all_files_and_the_same_seed_gives_the_same_plan(flat, t
         np.testing.assert_array_equal(getattr(again, name), getattr(p, name), err_msg=name)
 
 
-def test_unreachable_goal_is_a_failed_plan(tmp_path):
+def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
+    """A goal beyond the floor is a failed plan with its status; here the posture-call
+    budget (read from the YAML) ends it after the first layer: one step, CALL_LIMIT."""
     import yaml
 
     d = yaml.safe_load(scm._resolve("flat_ground", "scenarios").read_text())
     d["goal"]["torso"] = [3.0, 0.0, 0.0997]  # beyond the floor's end
-    d["search"]["max_steps"] = 1
+    d["search"].update(max_steps=2, max_posture_calls=1)
     path = tmp_path / "far.yaml"
     path.write_text(yaml.safe_dump(d))
     out = tmp_path / "run"
     rc = cli.main(["plan", str(path), "--out", str(out), "-q", "--no-figure"])
     assert rc == cli.EXIT_PLAN_FAILED
     back = pio.load_plan(out)
-    assert not back.reached_goal and back.meta["status"] in ("STEP_LIMIT", "NO_PROGRESS", "DEAD_END")
+    assert not back.reached_goal and back.meta["status"] == "CALL_LIMIT", back.meta["status"]
+    assert back.meta["n_steps"] == 1 and back.meta["n_layers"] == 1 and back.meta["n_posture_calls"] > 0, back.meta
+    assert back.meta["search"]["max_posture_calls"] == 1
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,8 @@ import pytest
 from vfi_jax.planner import Move, Node, PlanStatus, remaining_length, search
 
 
-def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeout_s=float("inf"), root="r"):
+def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeout_s=float("inf"), root="r",
+         max_expansions=None):
     """graph: dict or callable key → child keys; potentials: dict or callable key → Φ."""
     calls = []
     children = graph if callable(graph) else (lambda k: graph.get(k, []))
@@ -21,8 +22,9 @@ def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeou
         for n in nodes:
             n.children = [Node(c, phi(c), parent=n, depth=n.depth + 1) for c in children(n.key)]
 
+    budget = None if max_expansions is None else (lambda: sum(map(len, calls)) >= max_expansions)
     trace = search(Node(root, phi(root)), expand, lambda n: n.key == goal, horizon, 0.1, max_backups,
-                   max_steps, timeout_s)
+                   max_steps, timeout_s, out_of_budget=budget)
     path = [(a.key, b.key, kind) for a, b, kind in trace.moves]
     return trace, path, calls
 
@@ -94,6 +96,18 @@ def test_step_limit_and_timeout():
     assert trace.status == PlanStatus.STEP_LIMIT and len(path) == 2
     trace, path, _ = _run(graph, pot, "g", timeout_s=0.0)
     assert trace.status == PlanStatus.TIMEOUT and path == []
+
+
+def test_expansion_budget_is_checked_between_layers():
+    # r, a, b, c are expanded one per layer; a budget of 2 expansions stops before the third
+    graph = {"r": ["a"], "a": ["b"], "b": ["c"], "c": ["g"]}
+    pot = {"r": 4, "a": 3, "b": 2, "c": 1, "g": 0}
+    trace, path, calls = _run(graph, pot, "g", max_expansions=2)
+    assert trace.status == PlanStatus.CALL_LIMIT
+    assert calls == [["r"], ["a"]] and [b for _, b, _ in path] == ["a", "b"]
+    # the goal test comes first: a budget spent on the way to the goal does not hide it
+    trace, path, _ = _run(graph, pot, "g", max_expansions=4)
+    assert trace.status == PlanStatus.REACHED_GOAL and len(path) == 4
 
 
 def test_remaining_length():

@@ -25,8 +25,10 @@ Sidesteps and back-ups are "non-progress moves"; more than ``max_backups`` in a 
 the plan with ``NO_PROGRESS``; a dead end at the start node ends it with ``DEAD_END``.
 Other endings: the goal (the torso within ``tolerance`` of the goal position
 horizontally, and within ``height_tolerance`` vertically where the scenario gives one;
-every foot in contact), ``STEP_LIMIT`` (``max_steps`` moves) and ``TIMEOUT`` (wall clock, checked
-between layers). Lifting and placing a foot counts as two stance changes, as in the paper.
+every foot in contact), ``STEP_LIMIT`` (``max_steps`` moves), ``CALL_LIMIT`` (``max_posture_calls``
+made: a budget of work, so unlike the wall clock it ends a plan at the same point on a
+busy or idle machine) and ``TIMEOUT`` (wall clock); the two budgets are checked between
+layers. Lifting and placing a foot counts as two stance changes, as in the paper.
 
 The search core :func:`search` works on any expansion function, so the rule is tested on
 abstract graphs as well as on scenarios.
@@ -56,6 +58,7 @@ class PlanStatus(enum.IntEnum):
     TIMEOUT = 2
     NO_PROGRESS = 3  # more than max_backups non-progress moves in a row
     DEAD_END = 4  # no admissible branch and nothing to back up to
+    CALL_LIMIT = 5  # the posture-call budget (max_posture_calls) is spent
 
 
 class Move(enum.IntEnum):
@@ -135,11 +138,14 @@ def search(
     max_steps: int,
     timeout_s: float = float("inf"),
     on_move: Callable[[Node, Node, Move], None] | None = None,
+    out_of_budget: Callable[[], bool] | None = None,
 ) -> SearchTrace:
     """RHCP with the backing-up rule of the module docstring.
 
     ``expand(nodes)`` sets ``children`` (a list, possibly empty) on every node given —
-    all of one layer in one call. Returns the executed moves and the final status.
+    all of one layer in one call. ``out_of_budget()``, asked before each layer like the
+    timeout, ends the search with ``CALL_LIMIT`` once it returns True. Returns the
+    executed moves and the final status.
     """
     t0 = time.perf_counter()
     trace = SearchTrace(PlanStatus.STEP_LIMIT)
@@ -158,6 +164,9 @@ def search(
         for _ in range(horizon):
             if time.perf_counter() - t0 > timeout_s:
                 trace.status = PlanStatus.TIMEOUT
+                return trace
+            if out_of_budget is not None and out_of_budget():
+                trace.status = PlanStatus.CALL_LIMIT
                 return trace
             todo = [n for n, _ in _frontier(node, horizon)]
             if not todo:
@@ -438,8 +447,9 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
                       "elapsed_s": time.perf_counter() - t0})
 
     s = sc.search
+    budget = None if s.max_posture_calls is None else (lambda: counters.posture_calls >= s.max_posture_calls)
     trace = search(root, _posture_expander(sc, counters), _is_goal(sc), s.horizon, s.progress_tol,
-                      s.max_backups, s.max_steps, s.timeout_s, on_move)
+                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget)
     wall = time.perf_counter() - t0
     return _assemble(sc, seed, root, trace, counters, wall)
 

@@ -62,6 +62,7 @@ _SEARCH_FIELDS = {
     "horizon": cfg.Field(cfg.Int(min=1), 1),
     "max_steps": cfg.Field(cfg.Int(min=1), 80),
     "timeout_s": cfg.Field(cfg.Float(positive=True), 1800.0),
+    "max_posture_calls": cfg.Field(cfg.Nullable(cfg.Int(min=1)), None),
     "reach": cfg.Field(cfg.Float(positive=True), 0.3),
     "progress_tol": cfg.Field(cfg.Float(min=0.0), 0.005),
     "torso_weight": cfg.Field(cfg.Float(min=0.0), 2.0),
@@ -103,7 +104,8 @@ class SearchSettings:
     """RHCP settings (``search:`` of a scenario; docs/planner.md).
 
     horizon: depth k of the local search (1–4). max_steps: executed steps before giving
-    up. timeout_s: wall-clock limit (s). reach: a (foot, surface) pair is expanded only if
+    up. timeout_s: wall-clock limit (s). max_posture_calls: posture calls before giving
+    up (None: no limit; checked between layers). reach: a (foot, surface) pair is expanded only if
     the patch is within this distance of the foot (m). progress_tol: a branch counts as
     progress if it lowers the potential by at least this (m). torso_weight: weight of the
     torso's remaining path length in the potential. max_backups: backing-up moves allowed
@@ -113,6 +115,7 @@ class SearchSettings:
     horizon: int = 1
     max_steps: int = 80
     timeout_s: float = 1800.0
+    max_posture_calls: int | None = None
     reach: float = 0.3
     progress_tol: float = 0.005
     torso_weight: float = 2.0
