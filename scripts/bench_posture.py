@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vfi_jax import cholesky
+from vfi_jax import devices as dev
 from vfi_jax import machine as vm
 from vfi_jax import posture as pm
 from vfi_jax import scenes
@@ -38,7 +39,7 @@ def batch(q0, stance, B):
     return jnp.tile(q0, (B, 1)), st, feet, surf
 
 
-def run(sizes, repeats, dtype, linalg="auto", compact=True, restart=False):
+def run(sizes, repeats, dtype, linalg="auto", compact=True, restart=False, devices="auto"):
     problem, q0, stance = scenes.wall_scene()
     problem = dataclasses.replace(problem, params=dataclasses.replace(problem.params, qp_linalg=linalg,
                                                                       qp_compact=compact, qp_restart=restart))
@@ -50,25 +51,27 @@ def run(sizes, repeats, dtype, linalg="auto", compact=True, restart=False):
     for B in sizes:
         args = batch(q0, stance, B)
         t0 = time.perf_counter()
-        res = pm.expand(problem, *args)
+        res = pm.expand(problem, *args, devices=devices)
         jax.block_until_ready(res)
         first = time.perf_counter() - t0
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            res = pm.expand(problem, *args)
+            res = pm.expand(problem, *args, devices=devices)
             jax.block_until_ready(res)
             times.append(time.perf_counter() - t0)
         t = float(np.median(times))
         qp = np.asarray(res.qp_solves)
         rows.append({
-            "B": B, "dtype": dtype, "linalg": linalg, "compact": compact, "restart": restart, "compile_s": first - t, "call_s": t, "calls_per_s": B / t,
+            "B": B, "dtype": dtype, "linalg": linalg, "compact": compact, "restart": restart,
+            "devices": dev.count(devices), "compile_s": first - t, "call_s": t, "calls_per_s": B / t,
             "qp_per_call": float(qp.mean()), "qp_per_s": float(qp.sum() / t),
             "success_rate": float(np.mean(np.asarray(res.success))),
             "backoffs_per_call": float(np.asarray(res.backoffs).mean()),
         })
         r = rows[-1]
-        print(f"{B:>6} {dtype:>8} {linalg:>7} {'on' if compact else 'off':>7} {'on' if restart else 'off':>7} {r['compile_s']:>9.1f} {t * 1e3:>10.1f} {r['calls_per_s']:>9.1f} "
+        print(f"{B:>6} {dtype:>8} {linalg:>7} {'on' if compact else 'off':>7} {'on' if restart else 'off':>7} "
+              f"{r['devices']:>7} {r['compile_s']:>9.1f} {t * 1e3:>10.1f} {r['calls_per_s']:>9.1f} "
               f"{r['qp_per_call']:>8.1f} {r['qp_per_s']:>10.0f} {r['success_rate']:>6.2f}", flush=True)
     return rows
 
@@ -84,14 +87,18 @@ def main():
                     help="compaction of unfinished calls and QP solves to compare (posture qp_compact)")
     ap.add_argument("--restart", nargs="+", default=["off"], choices=("on", "off"),
                     help="restart of QPs stopped by their cap to compare (posture qp_restart)")
+    ap.add_argument("--devices", nargs="+", default=["auto"],
+                    help="device counts to split each batch over (int or 'auto': all; on a CPU one per core)")
     ap.add_argument("--out", default="benchmarks/posture_cpu.json")
     args = ap.parse_args()
     info = vm.machine()
     print(json.dumps(info))
-    print(f"{'B':>6} {'dtype':>8} {'linalg':>7} {'compact':>7} {'restart':>7} {'compile s':>9} {'call ms':>10} {'calls/s':>9} {'QP/call':>8} {'QP/s':>10} {'succ':>6}")
+    print(f"{'B':>6} {'dtype':>8} {'linalg':>7} {'compact':>7} {'restart':>7} {'devices':>7} {'compile s':>9} "
+          f"{'call ms':>10} {'calls/s':>9} {'QP/call':>8} {'QP/s':>10} {'succ':>6}")
     rows = []
-    for dt, la, co, re in itertools.product(args.dtype, args.linalg, args.compact, args.restart):
-        rows += run(args.sizes, args.repeats, dt, la, co == "on", re == "on")
+    settings = itertools.product(args.dtype, args.linalg, args.compact, args.restart, args.devices)
+    for dt, la, co, re, nd in settings:
+        rows += run(args.sizes, args.repeats, dt, la, co == "on", re == "on", nd if nd == "auto" else int(nd))
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as fh:
         json.dump({"machine": info, "scene": "wall_scene", "pairs": PAIRS, "results": rows}, fh, indent=2)

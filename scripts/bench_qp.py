@@ -34,6 +34,7 @@ import jax.numpy as jnp
 
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
 from vfi_jax import cholesky, qp
+from vfi_jax import devices as dev
 from vfi_jax.qp_problems import (
     posture_cost,
     posture_dense,
@@ -82,16 +83,18 @@ def perturbed(probs, rng, scale=0.01):
 
 
 def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", warm=True, compact=True,
-               restart=False):
+               restart=False, devices="auto"):
     args = {k: jnp.asarray(v[:B], dtype) for k, v in probs.items()}
-    opts = dict(chunk=chunk, linalg=linalg, compact=compact, restart=restart)
+    opts = dict(chunk=chunk, linalg=linalg, compact=compact, restart=restart, devices=devices)
     first, best, r = timed(lambda: qp.solve_posture_qp(**args, **opts), reps)
     qd, s = np.asarray(r.qd, np.float64), np.asarray(r.s, np.float64)
     viol, gap = accuracy({k: v[:B] for k, v in probs.items()}, qd, s, f_ref)
     its = np.asarray(r.iterations)
+    n_dev = dev.count(devices)
     name = (f"ours (chunk {chunk}{'' if linalg == 'auto' else ', ' + linalg}{'' if compact else ', no compaction'}"
-            f"{', restart' if restart else ''})")
-    row = dict(solver=name, restart=restart, dtype=jnp.dtype(dtype).name, B=B, compile_s=first - best,
+            f"{', restart' if restart else ''}, {n_dev} device{'s' * (n_dev > 1)})")
+    row = dict(solver=name, restart=restart, devices=n_dev, dtype=jnp.dtype(dtype).name, B=B,
+               compile_s=first - best,
                qps=B / best, viol=viol, gap=gap, it_med=float(np.median(its)),
                it_max=int(its.max()), solved=float(np.mean(np.asarray(r.status) == 0)))
     if not warm:
@@ -164,8 +167,10 @@ def bench_qpax(probs, B, reps, f_ref):
                 solved=float(np.mean(np.asarray(out[4]))))
 
 
-def bench_sequential(probs, name, n_seq, f_ref):
-    """One problem at a time in a Python loop (the throughput is per problem, B-free)."""
+def bench_sequential(probs, name, n_seq, f_ref, reps=3):
+    """One problem at a time in a Python loop (the throughput is per problem, B-free): the
+    best of ``reps`` passes over the n_seq problems, as our rows are the best of reps calls
+    (one pass takes ~0.1 s, and single passes on the 2-core VM spread 1,700-3,300 QP/s)."""
     import qpsolvers
 
     dense = [posture_dense(take(probs, i)) for i in range(n_seq)]
@@ -175,10 +180,12 @@ def bench_sequential(probs, name, n_seq, f_ref):
         "quadprog": ("quadprog", {}),
         "osqp": ("osqp", dict(eps_abs=1e-5, eps_rel=1e-5, polishing=True)),
     }[name]
-    t = time.perf_counter()
-    xs = [qpsolvers.solve_qp(P, q, G, h, A, b, lb, ub, solver=solver, **opts)
-          for P, q, G, h, A, b, lb, ub, _ in dense]
-    dt = time.perf_counter() - t
+    dt = np.inf
+    for _ in range(reps):
+        t = time.perf_counter()
+        xs = [qpsolvers.solve_qp(P, q, G, h, A, b, lb, ub, solver=solver, **opts)
+              for P, q, G, h, A, b, lb, ub, _ in dense]
+        dt = min(dt, time.perf_counter() - t)
     ok = [x is not None for x in xs]
     qd = np.stack([x[:n] if x is not None else np.zeros(n) for x in xs])
     s = np.stack([d[8] @ x[n:] if x is not None else np.zeros(d[8].shape[0])
@@ -211,6 +218,9 @@ def main():
                     help="compaction of unfinished lanes (solve_qp's compact) to compare")
     ap.add_argument("--restart", nargs="+", default=["off"], choices=("on", "off"),
                     help="restart of lanes stopped by the cap (solve_qp's restart) to compare")
+    ap.add_argument("--devices", nargs="+", default=["auto"],
+                    help="device counts to split our solver's batch over (int or 'auto': all; "
+                         "on a CPU one device per core, vfi_jax.devices)")
     ap.add_argument("--no-warm", action="store_true", help="skip the warm-start columns")
     ap.add_argument("--n-ref", type=int, default=300, help="problems with a reference optimum")
     ap.add_argument("--n-seq", type=int, default=300, help="problems for the sequential solvers")
@@ -234,14 +244,16 @@ def main():
             json.dump(f_ref, f)
 
     rows = []
-    print(f"device {jax.devices()[0]}  jax {jax.__version__}", flush=True)
+    print(f"device {jax.devices()[0]} ({jax.local_device_count()} local)  jax {jax.__version__}", flush=True)
     for B in sizes:
         if "ours" in run:
             for dt in a.dtypes:
-                for ch, la, co, re in itertools.product(a.chunk, a.linalg, a.compact, a.restart):
+                settings = itertools.product(a.chunk, a.linalg, a.compact, a.restart, a.devices)
+                for ch, la, co, re, nd in settings:
                     ch = None if ch == "none" else ch if ch == "auto" else int(ch)
                     rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch, la,
-                                           warm=not a.no_warm, compact=co == "on", restart=re == "on"))
+                                           warm=not a.no_warm, compact=co == "on", restart=re == "on",
+                                           devices=nd if nd == "auto" else int(nd)))
                     print(fmt(rows[-1]), flush=True)
         if "boxosqp" in run and B <= caps.get("boxosqp", B):
             rows.append(bench_boxosqp(probs, B, max(1, a.reps // 3), f_ref))
@@ -251,11 +263,10 @@ def main():
             print(fmt(rows[-1]), flush=True)
     for name in ("daqp", "quadprog", "osqp"):
         if name in run:
-            rows.append(bench_sequential(probs, name, a.n_seq, f_ref))
+            rows.append(bench_sequential(probs, name, a.n_seq, f_ref, a.reps))
             print(fmt(rows[-1]), flush=True)
 
-    dev = jax.devices()[0]
-    meta = dict(**vm.device(), device=str(dev), versions=vm.versions(
+    meta = dict(**vm.device(), device=str(jax.devices()[0]), versions=vm.versions(
                     ("vfi_jax", "jax", "jaxlib", "numpy", "jaxopt", "qpax", "qpsolvers", "daqp", "quadprog", "osqp", "clarabel")),
                 seed=SEED, n_ref=len(f_ref), problem="n=25+48 slacks, 64 rows (48 soft), 1 eq",
                 date=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))

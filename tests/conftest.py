@@ -8,6 +8,9 @@ import shutil
 import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before any test module imports mujoco (rendering tests)
+# two JAX CPU devices whatever the machine (vfi_jax.devices; set before vfi_jax is imported),
+# so batches are split over devices in every test as on the 2-core CI machine
+os.environ.setdefault("VFI_JAX_CPU_DEVICES", "2")
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     # a persistent compilation cache for this session only (before jax is imported): the
     # notebook kernels inherit it and reuse the planner's compiled expand instead of

@@ -198,11 +198,14 @@ def test_a_non_finite_newton_step_is_retried_with_a_diagonal_shift():
     """Found by hypothesis: in this batch of 16 (seed 2480, e ×10) lane 10's Newton matrix
     lost positive definiteness at iteration 15 (the batched Cholesky rounds differently
     from the single one) and the lane ended NUMERICAL_ERROR, though alone it converges.
-    The solver now repeats such a step with a relative diagonal shift (docs/qp.md)."""
+    The solver now repeats such a step with a relative diagonal shift (docs/qp.md). The
+    case is a rounding path: the batch on one device, as it was found. Split over two
+    devices (8 lanes each, another compiled program) the lane rounds otherwise again and
+    ends NUMERICAL_ERROR after 50 iterations (dual residual 5.7e-7; docs/qp.md, "Devices")."""
     rng = np.random.default_rng(2480)
     p = random_posture_qps(rng, 16)
     p["e"] = p["e"] * 10.0
-    r = qp.solve_posture_qp(**jnp_args(p))
+    r = qp.solve_posture_qp(**jnp_args(p), devices=1)
     assert np.all(np.asarray(r.status) == Status.SOLVED)
     single = qp.solve_posture_qp(**jnp_args(take(p, 10)))
     assert abs(float(r.objective[10]) - float(single.objective)) <= 1e-7 * max(1.0, abs(float(single.objective)))

@@ -9,6 +9,7 @@ under 0.9.2.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -40,22 +41,33 @@ PROGRAM = textwrap.dedent(
             nx = jnp.linalg.norm(x, axis=-1, keepdims=True)
             ny = jnp.linalg.norm(y, axis=-1, keepdims=True)
             return i + 1, x / nx, y / ny
-        ones = jnp.ones((B, n), M1.dtype)
+        ones = jnp.ones(M1.shape[:2], M1.dtype)
         return jax.lax.while_loop(lambda s: s[0] < 20, body, (0, ones, ones))
 
     for dtype in (jnp.float32, jnp.float64):
         i, x, y = run(M1.astype(dtype), M2.astype(dtype))
         y.block_until_ready()
         assert int(i) == 20 and bool(jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(y))), dtype
+    if SPLIT:  # the same loop on each of two CPU devices at once (vfi_jax.devices.spread)
+        from vfi_jax import devices
+        assert jax.local_device_count() == 2
+        split = jax.jit(lambda M1, M2: devices.spread(lambda a, b: run(a, b)[1:], (M1, M2), (True, True)))
+        x, y = split(M1, M2)
+        assert len(y.sharding.device_set) == 2 and bool(jnp.all(jnp.isfinite(y)))
     print("ok")
     """
 )
 
 
-def test_batched_cholesky_in_while_loop_does_not_hang():
+@pytest.mark.parametrize("split", [False, True], ids=["one-device", "split-over-two-devices"])
+def test_batched_cholesky_in_while_loop_does_not_hang(split):
+    """jax_stack.md: under 0.10.2 the hang also came with any batched Cholesky once the
+    batch was sharded over two CPU devices, which vfi_jax now does by default."""
+    env = dict(os.environ, VFI_JAX_CPU_DEVICES="2")
     try:
         proc = subprocess.run(
-            [sys.executable, "-c", PROGRAM], capture_output=True, text=True, timeout=180
+            [sys.executable, "-c", f"SPLIT = {split}\n" + PROGRAM], capture_output=True, text=True,
+            timeout=180, env=env,
         )
     except subprocess.TimeoutExpired:
         pytest.fail(

@@ -37,12 +37,13 @@ def versions(packages=PACKAGES) -> dict:
 
 
 def device() -> dict:
-    """JAX's default device (platform and kind, e.g. gpu / NVIDIA H100 80GB HBM3) and the CPU."""
+    """JAX's default device (platform and kind, e.g. gpu / NVIDIA H100 80GB HBM3), how many of
+    them batches are split over (``vfi_jax.devices``; on a CPU one per core) and the CPU."""
     import jax
 
     d = jax.devices()[0]
-    return {"platform": d.platform, "kind": getattr(d, "device_kind", ""), "processor": cpu_model(),
-            "cpu_count": os.cpu_count(), "host": platform.node()}
+    return {"platform": d.platform, "kind": getattr(d, "device_kind", ""),
+            "devices": jax.local_device_count(), "processor": cpu_model(), "cpu_count": os.cpu_count(), "host": platform.node()}
 
 
 def machine(packages=PACKAGES) -> dict:

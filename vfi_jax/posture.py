@@ -30,6 +30,7 @@ a failed call holds the motion up to the failure with ``success = False``.
 from __future__ import annotations
 
 import enum
+import functools
 from dataclasses import dataclass, field
 
 import jax
@@ -39,6 +40,7 @@ from vfi_jax import batching, cholesky
 from vfi_jax import config as cfg
 from vfi_jax import constraints as C
 from vfi_jax import dq, geometry
+from vfi_jax.devices import spread
 from vfi_jax.environment import Environment, active_obstacles, contact_line, plane_distance
 from vfi_jax.guide import GuidePath, desired_orientation, foot_potential, torso_target
 from vfi_jax.qp import Status as QPStatus
@@ -639,15 +641,18 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
     )
 
 
-def expand(problem: Problem, q, stance: Stance, feet, surfaces) -> PostureResult:
+def expand(problem: Problem, q, stance: Stance, feet, surfaces, devices="auto") -> PostureResult:
     """One posture-generator call per row: q (B, 25), stance fields (B, 6, ...), feet
-    (B,), surfaces (B,) → a ``PostureResult`` with leading axis B (``jax.vmap``)."""
-    return _expand(problem, q, stance, feet, surfaces)
+    (B,), surfaces (B,) → a ``PostureResult`` with leading axis B (``jax.vmap``). The
+    batch is split over ``devices`` of the default backend (all for "auto"; on a CPU one
+    per core, ``vfi_jax.devices``)."""
+    return _expand(problem, q, stance, feet, surfaces, devices=devices)
 
 
-@jax.jit
-def _expand(problem, q, stance, feet, surfaces):
-    return jax.vmap(generate_posture, in_axes=(None, 0, 0, 0, 0))(problem, q, stance, feet, surfaces)
+@functools.partial(jax.jit, static_argnames="devices")
+def _expand(problem, q, stance, feet, surfaces, devices="auto"):
+    calls = jax.vmap(generate_posture, in_axes=(None, 0, 0, 0, 0))
+    return spread(calls, (problem, q, stance, feet, surfaces), (False, True, True, True, True), devices)
 
 
 generate_posture_jit = jax.jit(generate_posture)

@@ -27,10 +27,11 @@ interior-point method on ``G x + t = h, t ≥ 0`` with Mehrotra's predictor-corr
 Cholesky of the reduced Newton matrix ``P + Gᵀ (Z/T) G + AᵀA/δ`` per iteration (the
 equalities are regularised, δ = ε^⅝). Infeasibility is detected by certificates on the
 iterates (a normalised dual ray for primal infeasibility, a normalised primal ray for dual
-infeasibility), checked only while the matching residual is not converging. On CPU the
-batch is solved in vmapped chunks of 16 (``chunk``); in any vmapped batch (batch axes,
-chunks, a caller's vmap) the unfinished problems are gathered into smaller batches as the
-others finish (``compact``, ``vfi_jax.batching``). Optionally (``restart``) a problem
+infeasibility), checked only while the matching residual is not converging. A batch is
+split over the local devices (``devices``; on a CPU one per core, ``vfi_jax.devices``),
+and on CPU each device's share is solved in vmapped chunks of 16 (``chunk``); in any
+vmapped batch (batch axes, chunks, a caller's vmap) the unfinished problems are gathered
+into smaller batches as the others finish (``compact``, ``vfi_jax.batching``). Optionally (``restart``) a problem
 stopped by the iteration cap is solved once more, warm from its last iterate, with
 iterative refinement and a Gondzio corrector in every step. The Newton matrix is factored by
 ``vfi_jax.cholesky`` (``linalg``: LAPACK-style calls by default, or unrolled code;
@@ -69,6 +70,7 @@ import jax
 import jax.numpy as jnp
 
 from vfi_jax import batching, cholesky
+from vfi_jax.devices import spread
 
 Backend = Literal["ipm", "jaxopt_osqp"]
 
@@ -672,11 +674,12 @@ def _options(dtype, tol, max_iter, backend, chunk, linalg):
     return tol, max_iter, chunk, linalg
 
 
-def _vectorise(fn, args, core_ndims, chunk):
+def _vectorise(fn, args, core_ndims, chunk, devices):
     """Apply single-problem fn over the broadcast leading axes of args.
 
     args: tuple of arrays (or None, passed through); core_ndims: their unbatched ranks.
-    chunk: if set, the flattened batch runs as a sequence of vmapped chunks of this
+    devices: the flattened batch is split over this many devices (``vfi_jax.devices``).
+    chunk: if set, each device's share runs as a sequence of vmapped chunks of this
     size (``lax.map(batch_size=chunk)``): each chunk stops at its own slowest problem.
     """
     batch = jnp.broadcast_shapes(
@@ -691,17 +694,21 @@ def _vectorise(fn, args, core_ndims, chunk):
         )
         for a, k in zip(args, core_ndims)
     )
-    if chunk is None or size <= chunk:
-        out = jax.vmap(fn)(*flat)
-    else:
-        out = jax.lax.map(lambda a: fn(*a), flat, batch_size=chunk)
+
+    def run(*share):
+        lanes = next(a.shape[0] for a in share if a is not None)
+        if chunk is None or lanes <= chunk:
+            return jax.vmap(fn)(*share)
+        return jax.lax.map(lambda a: fn(*a), share, batch_size=chunk)
+
+    out = spread(run, flat, tuple(a is not None for a in flat), devices)
     return jax.tree_util.tree_map(lambda o: o.reshape(batch + o.shape[1:]), out)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart"))
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart", "devices"))
 def solve_qp(
     P, q, A, b, C, l, u, lb, ub, x0=None, *, tol=None, max_iter=None, backend: Backend = "ipm",
-    chunk="auto", linalg="auto", compact=True, restart=False,
+    chunk="auto", linalg="auto", compact=True, restart=False, devices="auto",
 ) -> QPResult:
     """Solve min ½xᵀPx + qᵀx s.t. Ax = b, l ≤ Cx ≤ u, lb ≤ x ≤ ub (see module docstring).
 
@@ -712,9 +719,12 @@ def solve_qp(
       tol: stopping tolerance (default ``default_tolerance(dtype)`` for "ipm", 1e-3 for
         "jaxopt_osqp"). max_iter: iteration cap (default 50 for "ipm", 4000 for OSQP).
       backend: "ipm" (this module's interior-point method) or "jaxopt_osqp" (BoxOSQP).
-      chunk: the flattened batch is solved in vmapped chunks of this size, one after the
+      devices: the flattened batch is split over this many of the default backend's
+        devices, all of them for "auto" (on a CPU, one device per core: ``vfi_jax.devices``;
+        measured, docs/qp.md, "Devices"); 1 keeps it on one.
+      chunk: each device's share is solved in vmapped chunks of this size, one after the
         other (each stops at its own slowest problem and stays in cache); None vmaps the
-        whole batch at once. "auto": 16 on CPU, None on GPU (measured, docs/qp.md).
+        whole share at once. "auto": 16 on CPU, None on GPU (measured, docs/qp.md).
       linalg: how the Newton matrix is factored and solved, a ``vfi_jax.cholesky`` method
         ("lapack", "columns", "scalar") or "auto" (measured, docs/qp.md).
       compact: in a batch (leading axes, or under ``jax.vmap``), gather the unfinished
@@ -754,14 +764,14 @@ def solve_qp(
         return QPResult(x, status, it, pres, dres, obj, y, zc[:m], zc[m:])
 
     with _full_precision():
-        return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk)
+        return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk, devices)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart"))
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart", "devices"))
 def solve_posture_qp(
     J, e, lam, alpha, W, w, s_max, qd_min, qd_max, a_eq, b_eq, x0=None, *,
     tol=None, max_iter=None, backend: Backend = "ipm", chunk="auto", linalg="auto", compact=True,
-    restart=False,
+    restart=False, devices="auto",
 ) -> PostureQPResult:
     """Solve the posture QP (6) with costs (7), VFI rows with slacks, bounds (13), equality (12).
 
@@ -779,7 +789,7 @@ def solve_posture_qp(
       a_eq: (*B, p, n), b_eq: (*B, p): equalities, e.g. (12) as p = 1 with
         a_eq = [vec4(r), 0, …], b_eq = 0.
       x0: optional (*B, n + m) warm start [q̇; s] (e.g. the previous step's solution).
-      tol, max_iter, backend, chunk, linalg, compact, restart: as in ``solve_qp``. The
+      tol, max_iter, backend, chunk, linalg, compact, restart, devices: as in ``solve_qp``. The
         "jaxopt_osqp" backend solves the same QP in (q̇, s) with dense matrices.
 
     Returns a ``PostureQPResult``. Units are those of the inputs (q̇ in the units of q per s).
@@ -832,4 +842,4 @@ def solve_posture_qp(
         return PostureQPResult(x[:n], x[n:], status, it, pres, dres, cost)
 
     with _full_precision():
-        return _vectorise(one, args + (x0,), (2, 1, 0, 0, 2, 1, 1, 1, 1, 2, 1, 1), chunk)
+        return _vectorise(one, args + (x0,), (2, 1, 0, 0, 2, 1, 1, 1, 1, 2, 1, 1), chunk, devices)
