@@ -38,6 +38,8 @@ def configure(environ=os.environ) -> int | None:
 
     Returns the count set, or None when it was left alone (the user chose one, or JAX's
     backends are already initialised). Raises ValueError for a malformed variable."""
+    if not hasattr(jax.config, "jax_num_cpu_devices"):  # a JAX without the option
+        return None
     raw = environ.get(ENV)
     if raw is not None:
         try:
