@@ -87,7 +87,7 @@ def main():
                     help="compaction of unfinished calls and QP solves to compare (posture qp_compact)")
     ap.add_argument("--restart", nargs="+", default=["off"], choices=("on", "off"),
                     help="restart of QPs stopped by their cap to compare (posture qp_restart)")
-    ap.add_argument("--devices", nargs="+", default=["auto"],
+    ap.add_argument("--devices", nargs="+", default=["auto"], type=dev.parse,
                     help="device counts to split each batch over (int or 'auto': all; on a CPU one per core)")
     ap.add_argument("--out", default="benchmarks/posture_cpu.json")
     args = ap.parse_args()
@@ -98,7 +98,7 @@ def main():
     rows = []
     settings = itertools.product(args.dtype, args.linalg, args.compact, args.restart, args.devices)
     for dt, la, co, re, nd in settings:
-        rows += run(args.sizes, args.repeats, dt, la, co == "on", re == "on", nd if nd == "auto" else int(nd))
+        rows += run(args.sizes, args.repeats, dt, la, co == "on", re == "on", nd)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as fh:
         json.dump({"machine": info, "scene": "wall_scene", "pairs": PAIRS, "results": rows}, fh, indent=2)

@@ -218,7 +218,7 @@ def main():
                     help="compaction of unfinished lanes (solve_qp's compact) to compare")
     ap.add_argument("--restart", nargs="+", default=["off"], choices=("on", "off"),
                     help="restart of lanes stopped by the cap (solve_qp's restart) to compare")
-    ap.add_argument("--devices", nargs="+", default=["auto"],
+    ap.add_argument("--devices", nargs="+", default=["auto"], type=dev.parse,
                     help="device counts to split our solver's batch over (int or 'auto': all; "
                          "on a CPU one device per core, vfi_jax.devices)")
     ap.add_argument("--no-warm", action="store_true", help="skip the warm-start columns")
@@ -253,7 +253,7 @@ def main():
                     ch = None if ch == "none" else ch if ch == "auto" else int(ch)
                     rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch, la,
                                            warm=not a.no_warm, compact=co == "on", restart=re == "on",
-                                           devices=nd if nd == "auto" else int(nd)))
+                                           devices=nd))
                     print(fmt(rows[-1]), flush=True)
         if "boxosqp" in run and B <= caps.get("boxosqp", B):
             rows.append(bench_boxosqp(probs, B, max(1, a.reps // 3), f_ref))

@@ -61,6 +61,11 @@ def configure(environ=os.environ) -> int | None:
     return n
 
 
+def parse(text: str) -> int | str:
+    """A command-line device count: "auto" or an integer (for argparse's ``type``)."""
+    return text if text == "auto" else int(text)
+
+
 def count(devices: int | str = "auto") -> int:
     """How many devices :func:`spread` uses: all local devices of the default backend for
     "auto", else ``min(devices, that)``."""
