@@ -137,6 +137,31 @@ def test_waypoint_handover_is_the_next_segment_within_its_distance_only():
     np.testing.assert_allclose(g, [-2 * 2.0 * 0.01, -2 * 0.5 * 0.4, 0.0], atol=1e-12)
 
 
+def test_a_foot_is_handed_on_past_a_waypoint_only_once_no_other_foot_is_behind_it():
+    """slowest_progress: the smallest guide progress σ of the other contact feet (feet
+    out of contact and the foot itself do not count; none left: +inf). foot_potential
+    hands a foot on past an interior waypoint only where the waypoint's σ is at most that
+    pace plus the handover distance over the guide's length (a foot within the handover
+    distance of its own waypoint has come as far), and is otherwise the paper's U_F, bit
+    for bit."""
+    paths = [np.array([[0.0, y, 0], [0.5, y, 0], [1.0, y, 0]]) for y in (0.3, 0.2, 0.1, -0.1, -0.2, -0.3)]
+    g = guide.make_guide(paths, np.array([[0.0, 0, 0], [1.0, 0, 0]]), np.tile([1.0, 0, 0, 0], (2, 1)))
+    x = np.array([0.49, 0.8, 0.6, 0.2, 0.7, 0.9])
+    feet = jnp.asarray(np.stack([x, [0.3, 0.2, 0.1, -0.1, -0.2, -0.3], np.zeros(6)], axis=1))
+    slowest = lambda f, m: float(guide.slowest_progress(g, feet, jnp.asarray(m), f))
+    all_on = np.ones(6, bool)
+    np.testing.assert_allclose(slowest(0, all_on), 0.2, atol=1e-12)  # foot 3, the slowest other
+    np.testing.assert_allclose(slowest(3, all_on), 0.49, atol=1e-12)  # itself excluded
+    np.testing.assert_allclose(slowest(0, all_on & (np.arange(6) != 3)), 0.6, atol=1e-12)  # out of contact
+    assert slowest(0, np.arange(6) == 0) == np.inf
+    p = jnp.asarray(feet[0])  # 1 cm before the interior waypoint, whose σ is 0.5
+    U = lambda h, pace=jnp.inf: float(guide.foot_potential(p, jnp.asarray(paths[0]), 3, 1.0, 0.5, h, pace))
+    paper = U(0.0)
+    assert U(0.02, 0.47) == paper  # another foot more than 2 cm (σ 0.02) behind: wait
+    assert U(0.02, 0.49) != paper and U(0.02, 0.49) == U(0.02)  # within 2 cm of it: handed on
+    np.testing.assert_allclose(U(0.02, 0.49), 1.0 * 0.01**2 + 0.5 * 0.5**2, atol=1e-12)
+
+
 def test_desired_orientation_interpolates_waypoints(rng):
     q = random_unit_quaternions(rng, 3)
     g = guide.make_guide(

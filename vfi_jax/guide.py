@@ -143,30 +143,38 @@ def closest_point(p, waypoints, n_real) -> PolylinePoint:
     return PolylinePoint(point=ak + s * (bk - ak), segment=k, s=s, end=bk)
 
 
-def foot_potential(p_F, waypoints, n_real, beta, gamma, handover=0.0):
+def foot_potential(p_F, waypoints, n_real, beta, gamma, handover=0.0, pace=jnp.inf):
     """U_F = β D(p_F, p_U) + γ D(p_U, p_T) (m², §4.4) for one foot position p_F (3,).
 
     ``handover`` (m, static): where p_U lies within this distance of an *interior*
-    waypoint ahead, p_U and p_T are taken on the next segment instead (p_U its start
-    while p_F is behind it). The paper's U_F is 0 at every interior waypoint and jumps
-    to γ·(next segment's length)² just past it, so placement, which lowers U_F, parks the
-    foot in front of the waypoint (docs/posture.md: chimney_walking's front feet). With
-    0, or on a one-segment guide, this is the paper's U_F unchanged."""
+    waypoint ahead whose progress σ along the guide is at most ``pace`` (e.g. the
+    slowest other foot's, :func:`slowest_progress`) plus ``handover`` over the guide's
+    length, p_U and p_T are taken on the next segment instead (p_U its start while p_F
+    is behind it). The paper's U_F is 0 at every
+    interior waypoint and jumps to γ·(next segment's length)² just past it, so placement,
+    which lowers U_F, parks the foot in front of the waypoint (docs/posture.md:
+    chimney_walking's front feet). With 0, short of ``pace``, or on a one-segment guide,
+    this is the paper's U_F unchanged."""
     c = closest_point(p_F, waypoints, n_real)
     point, end = c.point, c.end
     if handover > 0:
         k = jnp.minimum(c.segment + 1, waypoints.shape[0] - 2)
         a, b = waypoints[k], waypoints[k + 1]
         nxt = a + _segment_params(p_F, a[None], b[None])[0] * (b - a)
-        use = (c.segment + 2 < n_real) & (jnp.sum((c.point - c.end) ** 2) < handover**2)
+        L = _segment_lengths(waypoints, n_real)
+        total = jnp.maximum(jnp.sum(L), 1e-12)
+        sigma_end = jnp.sum(jnp.where(jnp.arange(L.shape[0]) <= c.segment, L, 0.0)) / total
+        # the others have come as far once within `handover` of it (two feet waiting at
+        # their waypoints release each other)
+        use = (c.segment + 2 < n_real) & (jnp.sum((c.point - c.end) ** 2) < handover**2) & (sigma_end - handover / total <= pace)
         point, end = jnp.where(use, nxt, point), jnp.where(use, b, end)
     return beta * jnp.sum((p_F - point) ** 2) + gamma * jnp.sum((point - end) ** 2)
 
 
-def foot_potential_and_jacobian(p_F, J_F, waypoints, n_real, beta, gamma, handover=0.0):
+def foot_potential_and_jacobian(p_F, J_F, waypoints, n_real, beta, gamma, handover=0.0, pace=jnp.inf):
     """U_F and its Jacobian J_U (n,) = ∂U_F/∂p_F · J_F, for J_F (3, n) the foot's
     translation Jacobian."""
-    U, g = jax.value_and_grad(foot_potential)(p_F, waypoints, n_real, beta, gamma, handover)
+    U, g = jax.value_and_grad(foot_potential)(p_F, waypoints, n_real, beta, gamma, handover, pace)
     return U, g @ J_F
 
 
@@ -195,6 +203,17 @@ def point_at_fraction(waypoints, n_real, sigma):
     t = jnp.clip((a - start) / jnp.where(L > 0, L, 1.0), 0.0, 1.0)
     t = jnp.where(L > 0, t, 0.0)
     return waypoints[0] + jnp.sum(t[:, None] * (waypoints[1:] - waypoints[:-1]), axis=0)
+
+
+def slowest_progress(guide: GuidePath, feet, mask, foot):
+    """How far ``foot`` may be handed on (``foot_potential``'s ``pace``): the smallest
+    progress σ (``path_fraction``) of the other feet in ``mask`` (6,) along their own
+    guides, at the stance feet (6, 3). A foot waits at an interior waypoint of its guide
+    (the paper's parking) until every other contact foot has come as far along its own;
+    no foot runs ahead of the slowest. No other foot in the mask: +inf (no limit)."""
+    sigma = jax.vmap(path_fraction)(feet, guide.feet, guide.n_feet_waypoints)
+    others = mask & (jnp.arange(feet.shape[0]) != foot)
+    return jnp.min(jnp.where(others, sigma, jnp.inf))
 
 
 def torso_target(guide: GuidePath, feet, mask):

@@ -42,7 +42,7 @@ from vfi_jax import constraints as C
 from vfi_jax import dq, geometry
 from vfi_jax.devices import spread
 from vfi_jax.environment import Environment, active_obstacles, contact_line, plane_distance
-from vfi_jax.guide import GuidePath, desired_orientation, foot_potential, torso_target
+from vfi_jax.guide import GuidePath, desired_orientation, foot_potential, slowest_progress, torso_target
 from vfi_jax.qp import Status as QPStatus
 from vfi_jax.qp import default_tolerance, solve_posture_qp
 from vfi_jax.robot import POS, ROT, Robot, integrate_configuration, kinematics_and_jacobians
@@ -92,7 +92,7 @@ class PostureParams:
     alpha: float = 10.0  # slack weight α of (7)
     beta: float = 1.0  # β of U_F
     gamma: float = 0.5  # γ of U_F
-    waypoint_handover: float = 0.0  # U_F moves on to the next guide segment this close to an interior waypoint (m; 0: the paper's)
+    waypoint_handover: float = 0.02  # U_F hands a foot on to the next guide segment this close to an interior waypoint no other foot is behind (m; 0: the paper's)
     lift_steps: int = 60  # evaluation limits (accepted steps per stage)
     shift_steps: int = 40  # at most this many shifting steps (0: no shifting stage)
     shift_tol: float = 5e-3  # shifting ends this close to the torso target (m)
@@ -194,6 +194,7 @@ class _Call:
     contact_plane: jax.Array  # (8,) π_con shifted by the foot radius
     foot_radius: jax.Array
     torso_target: jax.Array  # (3,) p*, the shifting stage's torso position (m)
+    pace: jax.Array  # () σ up to which U_F may hand the FOI on past its guide's waypoints (guide.slowest_progress)
 
 
 def _foi_distances(env: Environment, call, p_F):
@@ -224,7 +225,8 @@ def _prepare(problem: Problem, stance: Stance, foot, surface) -> _Call:
     without_foi = support_polygon(contact_pts, stance.normals, without, mu, p.support)
     r = problem.robot.foot_radius[foot]
     target = torso_target(problem.guide, stance.feet, without)
-    return _Call(stance, foot, surface, with_foi, without_foi, _foot_plane(problem.env, surface, r), r, target)
+    sigma_max = slowest_progress(problem.guide, stance.feet, stance.in_contact, foot)
+    return _Call(stance, foot, surface, with_foi, without_foi, _foot_plane(problem.env, surface, r), r, target, sigma_max)
 
 
 # ---------------------------------------------------------------------------------
@@ -384,7 +386,7 @@ def _task(problem: Problem, call: _Call, q, kin, jac, stage, inside, eta_o):
     # placement: U_F
     leg_path = problem.guide.feet[call.foot]
     U, g_U = jax.value_and_grad(foot_potential)(p_F, leg_path, problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma,
-                                                p.waypoint_handover)
+                                                p.waypoint_handover, call.pace)
     J_U = g_U @ J_F
 
     # shifting: the torso position → p* (a vector task: no squared-distance stall)
@@ -439,7 +441,7 @@ def _stage_potential(problem, call, q, kin, stage):
     """What a stalled step fails to lower: ‖p − p*‖² when shifting, U_F otherwise (m²)."""
     p = problem.params
     U = foot_potential(kin.feet[call.foot], problem.guide.feet[call.foot],
-                       problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma, p.waypoint_handover)
+                       problem.guide.n_feet_waypoints[call.foot], p.beta, p.gamma, p.waypoint_handover, call.pace)
     return jnp.where(stage == SHIFT, jnp.sum(_shift_error(call, q)[0] ** 2), U)
 
 
@@ -632,7 +634,7 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
         surface=jnp.where(success, stance.surface.at[foot].set(surface.astype(stance.surface.dtype)), stance.surface),
     )
     U = foot_potential(p_F, problem.guide.feet[foot], problem.guide.n_feet_waypoints[foot], p.beta, p.gamma,
-                       p.waypoint_handover)
+                       p.waypoint_handover, call.pace)
     traj = jnp.where((jnp.arange(T) < s.length)[:, None], s.traj, s.q)
     return PostureResult(
         status=s.status, success=success, q=s.q, stance=new, trajectory=traj,
