@@ -90,11 +90,11 @@ def main():
                     with open(a.jsonl, "a") as f:
                         f.write(json.dumps({"label": a.label, **row, "machine": machine, "versions": versions,
                                             "dtype": "float64"}) + "\n")
-                print(f"{name:18s} {k:2d} {seed:4d} {m['status']:13s} {m['n_steps']:5d} {m['n_stance_changes']:7d} "
+                print(f"{sc.name:18s} {k:2d} {seed:4d} {m['status']:13s} {m['n_steps']:5d} {m['n_stance_changes']:7d} "
                       f"{m['planning_time_s'] - m['compile_time_s']:7.1f} {m['compile_time_s']:9.1f} "
                       f"{m['n_posture_calls']:6d} {m['n_qp_solves']:8d}", flush=True)
                 if a.plans_dir:
-                    save_plan(p, Path(a.plans_dir) / f"{name}-h{k}-s{seed}")
+                    save_plan(p, Path(a.plans_dir) / f"{sc.name}-h{k}-s{seed}")  # a YAML path: its scenario name
     result = {
         "machine": machine, "versions": versions,
         "dtype": "float64", "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
