@@ -208,3 +208,18 @@ def test_gap_crossing_seed_0_reaches_the_goal():
     p = plan(sc, seed=0)
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
     check_plan(sc, p)
+
+
+@pytest.mark.slow  # ~5 min on 2 cores (27 steps; measured 306 s)
+def test_paced_waypoint_handover_takes_chimney_walking_seed_1_past_its_parked_front_feet():
+    """Regression: with the paper's U_F this plan stalled for 70 steps with both front
+    feet 1 cm before their guides' interior waypoint at x = 1.05, and timed out after 103
+    (docs/planner_results.md); with the paced hand-over (posture.waypoint_handover) it
+    reaches the goal, the front feet past that waypoint, self-consistent."""
+    sc = scm.load_scenario("chimney_walking")
+    assert sc.params.waypoint_handover > 0
+    p = plan(sc, seed=1)
+    assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
+    front = [sc.robot.leg_names.index(n) for n in ("L1", "R1")]
+    assert np.all(p.stance_points[-1, front, 0] > 1.05 + sc.params.waypoint_handover), p.stance_points[-1, :, 0]
+    check_plan(sc, p)
