@@ -150,11 +150,10 @@ def foot_potential(p_F, waypoints, n_real, beta, gamma, handover=0.0, pace=jnp.i
     waypoint ahead whose progress σ along the guide is at most ``pace`` (e.g. the
     slowest other foot's, :func:`slowest_progress`) plus ``handover`` over the guide's
     length, p_U and p_T are taken on the next segment instead (p_U its start while p_F
-    is behind it). The paper's U_F is 0 at every
-    interior waypoint and jumps to γ·(next segment's length)² just past it, so placement,
-    which lowers U_F, parks the foot in front of the waypoint (docs/posture.md:
-    chimney_walking's front feet). With 0, short of ``pace``, or on a one-segment guide,
-    this is the paper's U_F unchanged."""
+    is behind it). The paper's U_F is 0 at every interior waypoint and jumps to
+    γ·(next segment's length)² just past it, so placement, which lowers U_F, parks the
+    foot in front of the waypoint (docs/posture.md: chimney_walking's front feet). With
+    0, short of ``pace``, or on a one-segment guide, this is the paper's U_F unchanged."""
     c = closest_point(p_F, waypoints, n_real)
     point, end = c.point, c.end
     if handover > 0:

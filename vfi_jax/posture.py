@@ -225,8 +225,8 @@ def _prepare(problem: Problem, stance: Stance, foot, surface) -> _Call:
     without_foi = support_polygon(contact_pts, stance.normals, without, mu, p.support)
     r = problem.robot.foot_radius[foot]
     target = torso_target(problem.guide, stance.feet, without)
-    sigma_max = slowest_progress(problem.guide, stance.feet, stance.in_contact, foot)
-    return _Call(stance, foot, surface, with_foi, without_foi, _foot_plane(problem.env, surface, r), r, target, sigma_max)
+    slowest = slowest_progress(problem.guide, stance.feet, stance.in_contact, foot)
+    return _Call(stance, foot, surface, with_foi, without_foi, _foot_plane(problem.env, surface, r), r, target, slowest)
 
 
 # ---------------------------------------------------------------------------------

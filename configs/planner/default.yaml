@@ -26,7 +26,7 @@ posture:
   beta: 1.0             # β of U_F (distance to the guide path)
   gamma: 0.5            # γ of U_F (progress along the guide path)
   waypoint_handover: 0.02  # within this of an interior guide waypoint U_F moves on to the next
-                        # segment, for a foot that keeps pace with the stance (m; ours: without it
+                        # segment, once no other contact foot is behind (m; ours: without it
                         # chimney_walking's front feet park at their waypoints, docs/posture.md; 0 = off)
   lift_steps: 60        # evaluation limits: accepted steps per stage
   shift_steps: 40       # shifting stage (ours, not the paper's): at most this many steps moving
