@@ -162,7 +162,7 @@ def foot_potential(p_F, waypoints, n_real, beta, gamma, handover=0.0, pace=jnp.i
         nxt = a + _segment_params(p_F, a[None], b[None])[0] * (b - a)
         L = _segment_lengths(waypoints, n_real)
         total = jnp.maximum(jnp.sum(L), 1e-12)
-        sigma_end = jnp.sum(jnp.where(jnp.arange(L.shape[0]) <= c.segment, L, 0.0)) / total
+        sigma_end = _length_to(L, c.segment + 1) / total
         # the others have come as far once within `handover` of it (two feet waiting at
         # their waypoints release each other)
         use = (c.segment + 2 < n_real) & (jnp.sum((c.point - c.end) ** 2) < handover**2) & (sigma_end - handover / total <= pace)
@@ -183,12 +183,17 @@ def _segment_lengths(waypoints, n_real):
     return jnp.where(jnp.arange(L.shape[0]) < n_real - 1, L, 0.0)
 
 
+def _length_to(L, k):
+    """Arclength (m) from the first waypoint to waypoint ``k``, for segment lengths L (W−1,)."""
+    return jnp.sum(jnp.where(jnp.arange(L.shape[0]) < k, L, 0.0))
+
+
 def path_fraction(p, waypoints, n_real):
     """Progress σ ∈ [0, 1] of the closest point of the polyline to ``p`` (3,): its
     arclength over the path's length (1 for a path of zero length). No gradient."""
     c = closest_point(jax.lax.stop_gradient(p), waypoints, n_real)
     L = _segment_lengths(waypoints, n_real)
-    before = jnp.sum(jnp.where(jnp.arange(L.shape[0]) < c.segment, L, 0.0))
+    before = _length_to(L, c.segment)
     total = jnp.sum(L)
     return jnp.where(total > 0, (before + c.s * L[c.segment]) / jnp.where(total > 0, total, 1.0), 1.0)
 
