@@ -58,6 +58,8 @@ def main():
                     help="per-plan posture-call budget (CALL_LIMIT): unlike --timeout it does not depend on "
                          "the machine's load; default: the scenario's (none)")
     ap.add_argument("--batch-size", type=int, default=None, help="posture calls per compiled expand (default: the scenario's)")
+    ap.add_argument("--deepening", type=int, default=None,
+                    help="layers searched beyond the horizon where it finds no progress (default: the scenario's)")
     ap.add_argument("--plans-dir", default=None, help="save each plan under DIR/<scenario>-h<k>-s<seed>/")
     ap.add_argument("--out", default="benchmarks/plan_all_cpu.json")
     ap.add_argument("--jsonl", default=None, help="append one JSON line per finished plan to this file")
@@ -79,10 +81,12 @@ def main():
                     extra["batch_size"] = a.batch_size
                 if a.max_calls is not None:
                     extra["max_posture_calls"] = a.max_calls
+                if a.deepening is not None:
+                    extra["deepening"] = a.deepening
                 p = planner.plan(sc, seed=seed, horizon=k, **extra)
                 m = p.meta
                 row = {key: m[key] for key in ("scenario", "seed", "horizon", "status", "reached_goal", "n_steps",
-                                              "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
+                                              "deepening", "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
                                               "compile_time_s", "n_posture_calls", "n_qp_solves", "final_goal_error")}
                 row.update({key: m["search"][key] for key in ("timeout_s", "max_posture_calls")})
                 rows.append(row)

@@ -11,7 +11,7 @@ from vfi_jax.planner import Move, Node, PlanStatus, remaining_length, search
 
 
 def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeout_s=float("inf"), root="r",
-         max_expansions=None):
+         max_expansions=None, deepening=0):
     """graph: dict or callable key → child keys; potentials: dict or callable key → Φ."""
     calls = []
     children = graph if callable(graph) else (lambda k: graph.get(k, []))
@@ -24,7 +24,7 @@ def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeou
 
     budget = None if max_expansions is None else (lambda: sum(map(len, calls)) >= max_expansions)
     trace = search(Node(root, phi(root)), expand, lambda n: n.key == goal, horizon, 0.1, max_backups,
-                   max_steps, timeout_s, out_of_budget=budget)
+                   max_steps, timeout_s, out_of_budget=budget, deepening=deepening)
     path = [(a.key, b.key, kind) for a, b, kind in trace.moves]
     return trace, path, calls
 
@@ -87,6 +87,35 @@ def test_horizon_two_looks_past_a_worse_first_step():
     # one expand call per layer, all parents of the layer together; subtrees are reused
     assert calls[0] == ["r"] and sorted(calls[1]) == ["a", "b"]
     assert all("b" not in c for c in calls[2:])
+
+
+def test_deepening_looks_further_only_where_the_horizon_finds_no_progress():
+    # from "r" greedy search sidesteps down a corridor of ever-worse stances ("c", "c+", …)
+    # to NO_PROGRESS; the way on, "w" then "g", shows only two layers deep. One layer of
+    # deepening finds it at "r" and goes on at horizon 1 from "w", whose child is progress.
+    def children(k):
+        return {"r": ["c", "w"], "w": ["g"]}.get(k, [k + "+"] if k.startswith("c") else [])
+
+    def phi(k):
+        return {"r": 5.0, "w": 6.0, "g": 0.0}.get(k, 5.0 + 0.01 * len(k))
+
+    trace1, path1, _ = _run(children, phi, "g")
+    assert trace1.status == PlanStatus.NO_PROGRESS and path1[0] == ("r", "c", Move.SIDESTEP)
+    trace, path, calls = _run(children, phi, "g", deepening=1)
+    assert trace.status == PlanStatus.REACHED_GOAL
+    assert path == [("r", "w", Move.PROGRESS), ("w", "g", Move.PROGRESS)]
+    # r at depth 1, then its children as the extra layer; "w"'s subtree is reused from there
+    assert calls == [["r"], ["c", "w"]] or calls == [["r"], ["w", "c"]]
+    # where the horizon already makes progress nothing deeper is expanded
+    graph = {"r": ["a"], "a": ["g"]}
+    _, _, calls = _run(graph, {"r": 2, "a": 1, "g": 0}, "g", deepening=2)
+    assert calls == [["r"], ["a"]]
+    # nor below first steps that are not admissible: "trap"'s only child is the start
+    graph = {"r": ["trap", "detour"], "trap": ["r"], "detour": ["g"]}
+    pot = {"r": 5, "trap": 1, "detour": 4, "g": 0}
+    trace, path, calls = _run(graph, pot, "g", deepening=1)
+    assert trace.status == PlanStatus.REACHED_GOAL and ("trap", "r", Move.BACKUP) in path
+    assert calls == [["r"], ["trap"], ["detour"]]
 
 
 def test_step_limit_and_timeout():

@@ -15,9 +15,11 @@ first step returns to a remembered stance is not admissible. At each node:
 
 1. *progress* — the best admissible horizon node lowers Φ by at least ``progress_tol``:
    execute its first step;
-2. *sidestep* — otherwise, if an admissible branch exists, execute the first step of the
+2. *deepening* — otherwise, up to ``deepening`` times, search one layer deeper from the
+   same node and test for progress again;
+3. *sidestep* — otherwise, if an admissible branch exists, execute the first step of the
    best one anyway (Φ may rise);
-3. *back up* — otherwise (every branch fails or revisits), retrace the last executed
+4. *back up* — otherwise (every branch fails or revisits), retrace the last executed
    step in reverse (it is a valid quasi-static motion backwards) to the previous node,
    whose other branches are then considered.
 
@@ -139,13 +141,16 @@ def search(
     timeout_s: float = float("inf"),
     on_move: Callable[[Node, Node, Move], None] | None = None,
     out_of_budget: Callable[[], bool] | None = None,
+    deepening: int = 0,
 ) -> SearchTrace:
     """RHCP with the backing-up rule of the module docstring.
 
     ``expand(nodes)`` sets ``children`` (a list, possibly empty) on every node given —
     all of one layer in one call. ``out_of_budget()``, asked before each layer like the
-    timeout, ends the search with ``CALL_LIMIT`` once it returns True. Returns the
-    executed moves and the final status.
+    timeout, ends the search with ``CALL_LIMIT`` once it returns True. Where no branch to
+    the horizon makes progress, the search looks one layer deeper, up to ``deepening``
+    layers beyond ``horizon``, before it sidesteps or backs up. Returns the executed moves
+    and the final status.
     """
     t0 = time.perf_counter()
     trace = SearchTrace(PlanStatus.STEP_LIMIT)
@@ -160,24 +165,33 @@ def search(
         if len(trace.moves) >= max_steps:
             trace.status = PlanStatus.STEP_LIMIT
             return trace
-        # expand layer by layer down to the horizon (cached subtrees are reused)
-        for _ in range(horizon):
-            if time.perf_counter() - t0 > timeout_s:
-                trace.status = PlanStatus.TIMEOUT
-                return trace
-            if out_of_budget is not None and out_of_budget():
-                trace.status = PlanStatus.CALL_LIMIT
-                return trace
-            todo = [n for n, _ in _frontier(node, horizon)]
-            if not todo:
-                break
-            expand(todo)
-            trace.layers += 1
-            trace.expansions += len(todo)
-        branches = [(c, leaf) for c, leaf in _leaves(node, horizon) if c.key not in visited]
-        if branches:
+        # expand layer by layer down to the horizon (cached subtrees are reused); where the
+        # horizon finds no progress, look up to ``deepening`` layers further
+        for depth in range(horizon, horizon + deepening + 1):
+            for _ in range(depth):
+                if time.perf_counter() - t0 > timeout_s:
+                    trace.status = PlanStatus.TIMEOUT
+                    return trace
+                if out_of_budget is not None and out_of_budget():
+                    trace.status = PlanStatus.CALL_LIMIT
+                    return trace
+                if depth == horizon:
+                    todo = [n for n, _ in _frontier(node, depth)]
+                else:  # deeper only below admissible first steps: the others cannot be chosen
+                    todo = [n for c in node.children or [] if c.key not in visited for n, _ in _frontier(c, depth - 1)]
+                if not todo:
+                    break
+                expand(todo)
+                trace.layers += 1
+                trace.expansions += len(todo)
+            branches = [(c, leaf) for c, leaf in _leaves(node, depth) if c.key not in visited]
+            if not branches:
+                break  # nothing admissible: looking deeper cannot help
             first, leaf = min(branches, key=lambda b: (b[1].potential, b[0].potential))
             kind = Move.PROGRESS if leaf.potential <= node.potential - progress_tol else Move.SIDESTEP
+            if kind == Move.PROGRESS:
+                break
+        if branches:
             target = first
         elif len(path) > 1:
             kind, target = Move.BACKUP, path[-2]
@@ -449,7 +463,8 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
     s = sc.search
     budget = None if s.max_posture_calls is None else (lambda: counters.posture_calls >= s.max_posture_calls)
     trace = search(root, _posture_expander(sc, counters), _is_goal(sc), s.horizon, s.progress_tol,
-                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget)
+                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget,
+                   min(s.deepening, 4 - s.horizon))
     wall = time.perf_counter() - t0
     return _assemble(sc, seed, root, trace, counters, wall)
 
@@ -482,6 +497,7 @@ def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
     nq = q.shape[1]
     meta = {
         "scenario": sc.name, "scenario_source": sc.source, "seed": seed, "horizon": sc.search.horizon,
+        "deepening": min(sc.search.deepening, 4 - sc.search.horizon),
         "status": trace.status.name, "reached_goal": trace.status == PlanStatus.REACHED_GOAL,
         "n_steps": len(trace.moves), "n_stance_changes": 2 * len(trace.moves),
         "n_backups": sum(1 for m in trace.moves if m[2] == Move.BACKUP),

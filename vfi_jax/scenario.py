@@ -67,6 +67,7 @@ _SEARCH_FIELDS = {
     "progress_tol": cfg.Field(cfg.Float(min=0.0), 0.005),
     "torso_weight": cfg.Field(cfg.Float(min=0.0), 2.0),
     "max_backups": cfg.Field(cfg.Int(min=0), 8),
+    "deepening": cfg.Field(cfg.Int(min=0), 0),
     "batch_size": cfg.Field(cfg.Int(min=1), 8),
 }
 SCENARIO_SCHEMA = cfg.Record({
@@ -109,7 +110,9 @@ class SearchSettings:
     the patch is within this distance of the foot (m). progress_tol: a branch counts as
     progress if it lowers the potential by at least this (m). torso_weight: weight of the
     torso's remaining path length in the potential. max_backups: backing-up moves allowed
-    in a row before the plan fails. batch_size: posture calls per compiled ``expand``.
+    in a row before the plan fails. deepening: layers searched beyond the horizon where
+    no branch to the horizon makes progress (0: none; never deeper than 4 layers in all). batch_size: posture calls per
+    compiled ``expand``.
     """
 
     horizon: int = 1
@@ -120,6 +123,7 @@ class SearchSettings:
     progress_tol: float = 0.005
     torso_weight: float = 2.0
     max_backups: int = 8
+    deepening: int = 0
     batch_size: int = 8
 
 
