@@ -210,6 +210,23 @@ def test_gap_crossing_seed_0_reaches_the_goal():
     check_plan(sc, p)
 
 
+
+
+@pytest.mark.slow  # ~5 min on 2 cores (34 steps; measured 266 s)
+def test_deepening_frees_chimney_walking_seed_3s_stranded_rear_foot():
+    """At horizon 1 alone R3 is stranded on floor_start's edge (x = 0.30) with the front
+    feet on floor_end, unable to lift without a right foot on the wall, and the plan creeps
+    and sidesteps until it times out after 111 steps (docs/planner_results.md). One layer
+    of deepening (``search.deepening``, off by default) sees R2 → wall_right, then
+    R3 → wall_right, and the plan reaches the goal with every foot on floor_end,
+    self-consistent."""
+    sc = scm.load_scenario("chimney_walking")
+    p = plan(sc, seed=3, deepening=1)
+    assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
+    assert list(p.stance_surface[-1]) == [sc.surface_names.index("floor_end")] * 6, p.stance_surface[-1]
+    check_plan(sc, p)
+
+
 @pytest.mark.slow  # ~5 min on 2 cores (27 steps; measured 306 s)
 def test_paced_waypoint_handover_takes_chimney_walking_seed_1_past_its_parked_front_feet():
     """Regression: with the paper's U_F this plan stalled for 70 steps with both front
