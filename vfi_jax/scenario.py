@@ -111,8 +111,8 @@ class SearchSettings:
     progress if it lowers the potential by at least this (m). torso_weight: weight of the
     torso's remaining path length in the potential. max_backups: backing-up moves allowed
     in a row before the plan fails. deepening: layers searched beyond the horizon where
-    no branch to the horizon makes progress (0: none; never deeper than 4 layers in all). batch_size: posture calls per
-    compiled ``expand``.
+    no branch to the horizon makes progress (0: none; never deeper than 4 layers in all).
+    batch_size: posture calls per compiled ``expand``.
     """
 
     horizon: int = 1
