@@ -147,6 +147,27 @@ def test_cli_plan_writes_all_files_and_the_same_seed_gives_the_same_plan(flat, t
         np.testing.assert_array_equal(getattr(again, name), getattr(p, name), err_msg=name)
 
 
+def test_a_layer_stops_between_batches_at_the_deadline(flat):
+    """The wall-clock limit holds inside a layer: past the deadline no further batch of
+    posture calls starts (a horizon-3 layer of ~1,800 calls ran 850 s past a 480 s limit
+    when the clock was read only between layers); the calls made are counted."""
+    from vfi_jax import planner as pl
+
+    sc = flat[0]
+    q0 = scm.start_configuration(sc, 0)
+    stance = pl._stance_np(scm.start_stance(sc, q0))
+    pairs = [(0, f, s) for f, s in pl.candidate_pairs(sc, stance["feet"])]
+    B = sc.search.batch_size
+    pairs = (pairs * (2 * B // len(pairs) + 1))[: 2 * B + 1]  # three batches
+    counters = pl._Counters()
+    assert pl.expand_layer(sc, q0[None], [stance], pairs, counters, deadline=0.0) is None
+    assert counters.posture_calls == B
+    full = pl._Counters()
+    res = pl.expand_layer(sc, q0[None], [stance], pairs, full)
+    assert res.success.shape == (len(pairs),) and full.posture_calls == len(pairs)
+    assert full.qp_solves == int(res.qp_solves.sum())
+
+
 def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
     """A goal beyond the floor is a failed plan with its status; here the posture-call
     budget (read from the YAML) ends it after the first layer: one step, CALL_LIMIT."""

@@ -127,6 +127,18 @@ def test_step_limit_and_timeout():
     assert trace.status == PlanStatus.TIMEOUT and path == []
 
 
+def test_a_layer_that_ends_past_the_timeout_ends_the_search():
+    # the clock is read after each layer too: a layer that runs past the limit is not acted on
+    import time
+
+    def slow(k):
+        time.sleep(0.05)
+        return {"r": ["a"], "a": ["g"]}.get(k, [])
+
+    trace, path, calls = _run(slow, {"r": 2, "a": 1, "g": 0}, "g", timeout_s=0.02)
+    assert trace.status == PlanStatus.TIMEOUT and path == [] and calls == [["r"]]
+
+
 def test_expansion_budget_is_checked_between_layers():
     # r, a, b, c are expanded one per layer; a budget of 2 expansions stops before the third
     graph = {"r": ["a"], "a": ["b"], "b": ["c"], "c": ["g"]}

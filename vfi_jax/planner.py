@@ -184,6 +184,9 @@ def search(
                 expand(todo)
                 trace.layers += 1
                 trace.expansions += len(todo)
+                if time.perf_counter() - t0 > timeout_s:  # the expander may stop a layer at the deadline
+                    trace.status = PlanStatus.TIMEOUT
+                    return trace
             branches = [(c, leaf) for c, leaf in _leaves(node, depth) if c.key not in visited]
             if not branches:
                 break  # nothing admissible: looking deeper cannot help
@@ -290,12 +293,15 @@ class _Counters:
     compile_s: float = 0.0
 
 
-def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: _Counters | None = None):
+def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: _Counters | None = None,
+                 deadline: float = float("inf")):
     """Solve posture calls (parent, foot, surface) of one layer in fixed-size batches.
 
     Args: q (P, 25) parent witness postures; ``stances`` P dicts of stance arrays;
-    ``pairs`` list of (parent index, foot, surface). Returns the ``PostureResult`` of
-    every pair as NumPy arrays with leading axis len(pairs). Batches are padded to
+    ``pairs`` list of (parent index, foot, surface); ``deadline`` a ``time.perf_counter()``
+    value after which no further batch is started. Returns the ``PostureResult`` of
+    every pair as NumPy arrays with leading axis len(pairs), or None if the deadline
+    stopped the layer (the calls made are still counted). Batches are padded to
     ``search.batch_size`` with copies of the first call, so one compiled function serves
     every layer.
     """
@@ -309,16 +315,18 @@ def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: _Cou
     st = [stances[i] for i in idx]
     outs = []
     for k in range(0, n + n_pad, B):
+        if k > 0 and time.perf_counter() > deadline:
+            return None
         args = (jnp.asarray(qs[k:k + B]), _stack_stances(st[k:k + B]), jnp.asarray(feet[k:k + B]), jnp.asarray(surf[k:k + B]))
         fn, c = _compiled_expand(sc.problem, B, args)
-        outs.append(jax.tree.map(np.asarray, fn(sc.problem, *args)))
+        out = jax.tree.map(np.asarray, fn(sc.problem, *args))
+        outs.append(out)
         if counters is not None:
             counters.compile_s += c
-    res = jax.tree.map(lambda *a: np.concatenate(a)[:n], *outs)
-    if counters is not None:
-        counters.posture_calls += n
-        counters.qp_solves += int(res.qp_solves.sum())
-    return res
+            real = min(B, n - k)  # padding copies are not calls
+            counters.posture_calls += real
+            counters.qp_solves += int(out.qp_solves[:real].sum())
+    return jax.tree.map(lambda *a: np.concatenate(a)[:n], *outs)
 
 
 @dataclass
@@ -342,14 +350,23 @@ def _node(sc, q, stance, parent=None, step=None):
     )
 
 
-def _posture_expander(sc: scm.Scenario, counters: _Counters):
+def _posture_expander(sc: scm.Scenario, counters: _Counters, deadline: float = float("inf")):
+    """The search's ``expand`` for posture calls. Past ``deadline`` (``time.perf_counter``)
+    a layer stops between batches and its nodes stay unexpanded; the search then ends
+    with ``TIMEOUT``."""
+
     def expand(nodes):
         pairs = [(i, f, s) for i, n in enumerate(nodes) for f, s in candidate_pairs(sc, n.data.stance["feet"])]
         for n in nodes:
             n.children = []
         if not pairs:
             return
-        res = expand_layer(sc, np.stack([n.data.q for n in nodes]), [n.data.stance for n in nodes], pairs, counters)
+        res = expand_layer(sc, np.stack([n.data.q for n in nodes]), [n.data.stance for n in nodes], pairs, counters,
+                           deadline)
+        if res is None:
+            for n in nodes:
+                n.children = None
+            return
         for j, (i, f, s) in enumerate(pairs):
             if not res.success[j]:
                 continue
@@ -462,7 +479,8 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
 
     s = sc.search
     budget = None if s.max_posture_calls is None else (lambda: counters.posture_calls >= s.max_posture_calls)
-    trace = search(root, _posture_expander(sc, counters), _is_goal(sc), s.horizon, s.progress_tol,
+    deadline = time.perf_counter() + s.timeout_s
+    trace = search(root, _posture_expander(sc, counters, deadline), _is_goal(sc), s.horizon, s.progress_tol,
                    s.max_backups, s.max_steps, s.timeout_s, on_move, budget,
                    min(s.deepening, 4 - s.horizon))
     wall = time.perf_counter() - t0
