@@ -231,7 +231,7 @@ def test_gap_crossing_seed_0_reaches_the_goal():
     check_plan(sc, p)
 
 
-@pytest.mark.slow  # ~5 min on 2 cores (34 steps; measured 273 s in plan_all.py)
+@pytest.mark.slow  # ~5 min on 2 cores (34 steps; passed locally in 269 s)
 def test_deepening_frees_chimney_walking_seed_3s_stranded_rear_foot():
     """At horizon 1 alone R3 is stranded on floor_start's edge (x = 0.30) with the front
     feet on floor_end, unable to lift without a right foot on the wall, and the plan creeps
