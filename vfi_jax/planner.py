@@ -153,6 +153,10 @@ def search(
     and the final status.
     """
     t0 = time.perf_counter()
+
+    def late():
+        return time.perf_counter() - t0 > timeout_s
+
     trace = SearchTrace(PlanStatus.STEP_LIMIT)
     visited = {root.key}
     path = [root]  # executed nodes; backing up pops
@@ -169,7 +173,7 @@ def search(
         # horizon finds no progress, look up to ``deepening`` layers further
         for depth in range(horizon, horizon + deepening + 1):
             for _ in range(depth):
-                if time.perf_counter() - t0 > timeout_s:
+                if late():
                     trace.status = PlanStatus.TIMEOUT
                     return trace
                 if out_of_budget is not None and out_of_budget():
@@ -184,7 +188,7 @@ def search(
                 expand(todo)
                 trace.layers += 1
                 trace.expansions += len(todo)
-                if time.perf_counter() - t0 > timeout_s:  # the expander may stop a layer at the deadline
+                if late():  # the expander may have stopped the layer at the deadline
                     trace.status = PlanStatus.TIMEOUT
                     return trace
             branches = [(c, leaf) for c, leaf in _leaves(node, depth) if c.key not in visited]
@@ -464,6 +468,8 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
         sc = scm.with_search(sc, **overrides)
     if not 1 <= sc.search.horizon <= 4:
         raise ValueError(f"horizon: expected 1–4, got {sc.search.horizon}")
+    if sc.search.horizon + sc.search.deepening > 4:  # never deeper than 4 layers in all
+        sc = scm.with_search(sc, deepening=4 - sc.search.horizon)
     q0 = scm.start_configuration(sc, seed)
     root = _node(sc, q0, _stance_np(scm.start_stance(sc, q0)))
     counters = _Counters()
@@ -481,8 +487,7 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
     budget = None if s.max_posture_calls is None else (lambda: counters.posture_calls >= s.max_posture_calls)
     deadline = time.perf_counter() + s.timeout_s
     trace = search(root, _posture_expander(sc, counters, deadline), _is_goal(sc), s.horizon, s.progress_tol,
-                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget,
-                   min(s.deepening, 4 - s.horizon))
+                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget, s.deepening)
     wall = time.perf_counter() - t0
     return _assemble(sc, seed, root, trace, counters, wall)
 
@@ -515,7 +520,7 @@ def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
     nq = q.shape[1]
     meta = {
         "scenario": sc.name, "scenario_source": sc.source, "seed": seed, "horizon": sc.search.horizon,
-        "deepening": min(sc.search.deepening, 4 - sc.search.horizon),
+        "deepening": sc.search.deepening,
         "status": trace.status.name, "reached_goal": trace.status == PlanStatus.REACHED_GOAL,
         "n_steps": len(trace.moves), "n_stance_changes": 2 * len(trace.moves),
         "n_backups": sum(1 for m in trace.moves if m[2] == Move.BACKUP),
