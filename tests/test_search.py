@@ -4,16 +4,14 @@ layers, so every rule of ``planner.search`` is exercised in milliseconds."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from vfi_jax.planner import Move, Node, PlanStatus, Stall, remaining_length, search
+from vfi_jax.planner import Move, Node, PlanStatus, remaining_length, search
 
 
 def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeout_s=float("inf"), root="r",
-         max_expansions=None, deepening=0, stall=None):
+         max_expansions=None, deepening=0):
     """graph: dict or callable key → child keys; potentials: dict or callable key → Φ."""
     calls = []
     children = graph if callable(graph) else (lambda k: graph.get(k, []))
@@ -26,7 +24,7 @@ def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeou
 
     budget = None if max_expansions is None else (lambda: sum(map(len, calls)) >= max_expansions)
     trace = search(Node(root, phi(root)), expand, lambda n: n.key == goal, horizon, 0.1, max_backups,
-                   max_steps, timeout_s, out_of_budget=budget, deepening=deepening, stall=stall)
+                   max_steps, timeout_s, out_of_budget=budget, deepening=deepening)
     path = [(a.key, b.key, kind) for a, b, kind in trace.moves]
     return trace, path, calls
 
@@ -160,47 +158,3 @@ def test_remaining_length():
     assert remaining_length(np.array([1.0, 1.0, 0.3]), w) == pytest.approx(0.3 + 1.0)
     assert remaining_length(np.array([1.0, 3.0, 0]), w) == pytest.approx(1.0)
     assert remaining_length(np.array([0.0, 0, 4]), w[:1]) == pytest.approx(4.0)
-
-
-def _creep(k):
-    """r → a (Φ 8) or b (Φ 9); below a an endless creep a1, a2, … (Φ 8 − 0.1 i, each a
-    progress move at tolerance 0.1); below b the goal."""
-    if k == "r":
-        return ["a", "b"]
-    if k == "b":
-        return ["g"]
-    return [f"a{int(k[1:] or 0) + 1}"] if k.startswith("a") else []
-
-
-def _creep_phi(k):
-    return {"r": 10.0, "b": 9.0, "g": 0.0}.get(k) or 8.0 - 0.1 * int(k[1:] or 0)
-
-
-def test_a_stalled_plan_retreats_to_where_the_stalled_foot_could_still_step():
-    # without the retreat the creep is "progress" forever
-    trace, _, _ = _run(_creep, _creep_phi, "g", max_steps=30)
-    assert trace.status == PlanStatus.STEP_LIMIT
-    # the best Φ falls 0.3 in 3 moves (< 0.5): stalled after a3; back to r, which can take b
-    stall = Stall(moves=3, drop=0.5, max_retreats=1, frees=lambda stuck, child: child.key == "b")
-    trace, path, _ = _run(_creep, _creep_phi, "g", stall=stall)
-    assert trace.status == PlanStatus.REACHED_GOAL and trace.retreats == 1
-    assert path == [("r", "a", Move.PROGRESS), ("a", "a1", Move.PROGRESS), ("a1", "a2", Move.PROGRESS),
-                    ("a2", "a3", Move.PROGRESS), ("a3", "a2", Move.BACKUP), ("a2", "a1", Move.BACKUP),
-                    ("a1", "a", Move.BACKUP), ("a", "r", Move.BACKUP), ("r", "b", Move.PROGRESS),
-                    ("b", "g", Move.PROGRESS)]
-    # a drop the creep makes is no stall
-    trace, _, _ = _run(_creep, _creep_phi, "g", max_steps=30, stall=dataclasses.replace(stall, drop=0.2))
-    assert trace.status == PlanStatus.STEP_LIMIT and trace.retreats == 0
-
-
-def test_a_retreat_needs_a_freeing_child_and_is_bounded():
-    stall = Stall(moves=3, drop=0.5, max_retreats=1, frees=lambda stuck, child: False)
-    trace, path, _ = _run(_creep, _creep_phi, "g", max_steps=30, stall=stall)  # nothing frees: creep on
-    assert trace.status == PlanStatus.STEP_LIMIT and trace.retreats == 0 and Move.BACKUP not in {m for *_, m in path}
-    # b's branch stalls too (b → c1 → c2 …): one retreat allowed, so the second stall creeps on
-    graph = lambda k: ["c1"] if k == "b" else [f"c{int(k[1:]) + 1}"] if k.startswith("c") else _creep(k)
-    phi = lambda k: 9.0 - 0.1 * int(k[1:]) if k.startswith("c") else _creep_phi(k)
-    stall = dataclasses.replace(stall, frees=lambda stuck, child: child.key == "b")
-    trace, path, _ = _run(graph, phi, "g", max_steps=30, stall=stall)
-    assert trace.status == PlanStatus.STEP_LIMIT and trace.retreats == 1
-    assert sum(m == Move.BACKUP for *_, m in path) == 4

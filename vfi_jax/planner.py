@@ -99,7 +99,6 @@ class SearchTrace:
     moves: list = field(default_factory=list)
     layers: int = 0
     expansions: int = 0
-    retreats: int = 0
 
 
 def _frontier(node: Node, depth: int):
@@ -131,44 +130,6 @@ def _leaves(node: Node, depth: int):
     return out
 
 
-@dataclass(frozen=True)
-class Stall:
-    """The retreat of the backing-up rule (docs/planner.md). The plan has *stalled* when
-    the last ``moves`` executed moves did not lower the best Φ reached before them by
-    ``drop`` (m). Then the search backs up along its path to the latest node with an
-    admissible child that ``frees(stall_node, child)`` — for the planner, a step of the
-    stalled node's slowest foot — and executes that child, at most ``max_retreats``
-    times a plan. Where no node on the path has such a child the search goes on as
-    before."""
-
-    moves: int
-    drop: float
-    max_retreats: int
-    frees: Callable[[Node, Node], bool]
-
-    def stalled(self, reached: list) -> bool:
-        """``reached``: Φ at the start and after each executed move since."""
-        return len(reached) > self.moves and min(reached[-self.moves:]) > min(reached[:-self.moves]) - self.drop
-
-
-def _retreat(path, visited, stall: Stall, progress_tol, execute) -> bool:
-    """Back up to the latest node of ``path`` with an admissible child that frees the
-    stalled node ``path[-1]`` and execute the best such child; False (nothing done) if
-    there is none."""
-    stuck = path[-1]
-    for i in range(len(path) - 1, -1, -1):
-        free = [c for c in path[i].children or [] if c.key not in visited and stall.frees(stuck, c)]
-        if free:
-            break
-    else:
-        return False
-    while len(path) > i + 1:
-        execute(path[-1], path[-2], Move.BACKUP)
-    node, target = path[-1], min(free, key=lambda c: c.potential)
-    execute(node, target, Move.PROGRESS if target.potential <= node.potential - progress_tol else Move.SIDESTEP)
-    return True
-
-
 def search(
     root: Node,
     expand: Callable[[list], None],
@@ -181,7 +142,6 @@ def search(
     on_move: Callable[[Node, Node, Move], None] | None = None,
     out_of_budget: Callable[[], bool] | None = None,
     deepening: int = 0,
-    stall: Stall | None = None,
 ) -> SearchTrace:
     """RHCP with the backing-up rule of the module docstring.
 
@@ -189,8 +149,8 @@ def search(
     all of one layer in one call. ``out_of_budget()``, asked before each layer like the
     timeout, ends the search with ``CALL_LIMIT`` once it returns True. Where no branch to
     the horizon makes progress, the search looks one layer deeper, up to ``deepening``
-    layers beyond ``horizon``, before it sidesteps or backs up. ``stall`` turns on the
-    retreat (:class:`Stall`). Returns the executed moves and the final status.
+    layers beyond ``horizon``, before it sidesteps or backs up. Returns the executed moves
+    and the final status.
     """
     t0 = time.perf_counter()
 
@@ -201,26 +161,7 @@ def search(
     visited = {root.key}
     path = [root]  # executed nodes; backing up pops
     non_progress = 0
-    reached = [root.potential]  # Φ after each executed move since the start or the last retreat
-
-    def execute(node, target, kind):
-        trace.moves.append((node, target, kind))
-        reached.append(target.potential)
-        if on_move is not None:
-            on_move(node, target, kind)
-        if kind == Move.BACKUP:
-            path.pop()
-        else:
-            visited.add(target.key)
-            path.append(target)
-
     while True:
-        if stall is not None and trace.retreats < stall.max_retreats and stall.stalled(reached):
-            done = _retreat(path, visited, stall, progress_tol, execute)
-            if done:
-                trace.retreats += 1
-                non_progress = 0
-                del reached[:-1]
         node = path[-1]
         if is_goal(node):
             trace.status = PlanStatus.REACHED_GOAL
@@ -268,7 +209,14 @@ def search(
         if non_progress > max_backups:
             trace.status = PlanStatus.NO_PROGRESS
             return trace
-        execute(node, target, kind)
+        trace.moves.append((node, target, kind))
+        if on_move is not None:
+            on_move(node, target, kind)
+        if kind == Move.BACKUP:
+            path.pop()
+        else:
+            visited.add(target.key)
+            path.append(target)
 
 
 # ---------------------------------------------------------------------------------
@@ -299,15 +247,6 @@ def node_potential(sc: scm.Scenario, q, feet) -> float:
     total = sum(remaining_length(feet[i], gf[i, : nf[i]]) for i in range(len(feet)))
     nt = int(g.n_torso_waypoints)
     return total + sc.search.torso_weight * remaining_length(np.asarray(q)[4:7], np.asarray(g.torso)[:nt])
-
-
-def slowest_foot(sc: scm.Scenario, stance_np: dict) -> int:
-    """The contact foot of a stance with the most of its guide left (remaining length)."""
-    g = sc.guide
-    gf, nf = np.asarray(g.feet), np.asarray(g.n_feet_waypoints)
-    feet, contact = np.asarray(stance_np["feet"]), np.asarray(stance_np["in_contact"])
-    left = [remaining_length(feet[i], gf[i, : nf[i]]) if contact[i] else -np.inf for i in range(len(feet))]
-    return int(np.argmax(left))
 
 
 def stance_key(stance_np: dict, resolution: float = 0.005):
@@ -547,11 +486,8 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
     s = sc.search
     budget = None if s.max_posture_calls is None else (lambda: counters.posture_calls >= s.max_posture_calls)
     deadline = time.perf_counter() + s.timeout_s
-    stall = None if s.stall_moves == 0 else Stall(
-        s.stall_moves, s.stall_drop, s.max_retreats,
-        frees=lambda stuck, child: child.data.foot == slowest_foot(sc, stuck.data.stance))
     trace = search(root, _posture_expander(sc, counters, deadline), _is_goal(sc), s.horizon, s.progress_tol,
-                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget, s.deepening, stall)
+                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget, s.deepening)
     wall = time.perf_counter() - t0
     return _assemble(sc, seed, root, trace, counters, wall)
 
@@ -585,12 +521,10 @@ def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
     meta = {
         "scenario": sc.name, "scenario_source": sc.source, "seed": seed, "horizon": sc.search.horizon,
         "deepening": sc.search.deepening,
-        "stall_moves": sc.search.stall_moves,
         "status": trace.status.name, "reached_goal": trace.status == PlanStatus.REACHED_GOAL,
         "n_steps": len(trace.moves), "n_stance_changes": 2 * len(trace.moves),
         "n_backups": sum(1 for m in trace.moves if m[2] == Move.BACKUP),
         "n_sidesteps": sum(1 for m in trace.moves if m[2] == Move.SIDESTEP),
-        "n_retreats": trace.retreats,
         "planning_time_s": wall, "compile_time_s": counters.compile_s,
         "n_posture_calls": counters.posture_calls, "n_qp_solves": counters.qp_solves,
         "n_layers": trace.layers, "friction": [float(s.friction) for s in sc.surfaces],

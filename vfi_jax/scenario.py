@@ -68,9 +68,6 @@ _SEARCH_FIELDS = {
     "torso_weight": cfg.Field(cfg.Float(min=0.0), 2.0),
     "max_backups": cfg.Field(cfg.Int(min=0), 8),
     "deepening": cfg.Field(cfg.Int(min=0), 0),
-    "stall_moves": cfg.Field(cfg.Int(min=0), 0),
-    "stall_drop": cfg.Field(cfg.Float(min=0.0), 0.05),
-    "max_retreats": cfg.Field(cfg.Int(min=0), 2),
     "batch_size": cfg.Field(cfg.Int(min=1), 8),
 }
 SCENARIO_SCHEMA = cfg.Record({
@@ -115,10 +112,6 @@ class SearchSettings:
     torso's remaining path length in the potential. max_backups: backing-up moves allowed
     in a row before the plan fails. deepening: layers searched beyond the horizon where
     no branch to the horizon makes progress (0: none; never deeper than 4 layers in all).
-    stall_moves, stall_drop, max_retreats: the retreat — where ``stall_moves`` executed
-    moves in a row lower the best Φ by less than ``stall_drop`` (m), back up to the latest
-    node where the slowest foot could step and step it, at most ``max_retreats`` times a
-    plan (``stall_moves`` 0: off).
     batch_size: posture calls per compiled ``expand``.
     """
 
@@ -131,9 +124,6 @@ class SearchSettings:
     torso_weight: float = 2.0
     max_backups: int = 8
     deepening: int = 0
-    stall_moves: int = 0
-    stall_drop: float = 0.05
-    max_retreats: int = 2
     batch_size: int = 8
 
 
