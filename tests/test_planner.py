@@ -187,6 +187,15 @@ def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
     assert back.meta["search"]["max_posture_calls"] == 1
 
 
+def test_deepening_is_cut_to_four_layers_in_all(flat):
+    """horizon + deepening ≤ 4: a larger deepening is cut (not rejected), and plan.json
+    and the search see the cut value. One layer each (the call budget ends the plan)."""
+    for horizon, asked, cut in [(3, 5, 1), (4, 2, 0), (1, 2, 2)]:
+        p = plan(flat[0], seed=0, horizon=horizon, deepening=asked, max_posture_calls=1)
+        assert p.meta["status"] == "CALL_LIMIT" and p.meta["n_layers"] == 1
+        assert p.meta["deepening"] == cut and p.meta["search"]["deepening"] == cut, (horizon, asked, p.meta["deepening"])
+
+
 @pytest.fixture(scope="module")
 def wall():
     """wall_walking at its goal (0.5 m ahead, past the pit's start) from the start of
