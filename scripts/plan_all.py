@@ -60,6 +60,8 @@ def main():
     ap.add_argument("--batch-size", type=int, default=None, help="posture calls per compiled expand (default: the scenario's)")
     ap.add_argument("--deepening", type=int, default=None,
                     help="layers searched beyond the horizon where it finds no progress (default: the scenario's)")
+    ap.add_argument("--balance-weight", type=float, default=None,
+                    help="search.balance_weight (default: the scenario's)")
     ap.add_argument("--plans-dir", default=None, help="save each plan under DIR/<scenario>-h<k>-s<seed>/")
     ap.add_argument("--out", default="benchmarks/plan_all_cpu.json")
     ap.add_argument("--jsonl", default=None, help="append one JSON line per finished plan to this file")
@@ -83,10 +85,12 @@ def main():
                     extra["max_posture_calls"] = a.max_calls
                 if a.deepening is not None:
                     extra["deepening"] = a.deepening
+                if a.balance_weight is not None:
+                    extra["balance_weight"] = a.balance_weight
                 p = planner.plan(sc, seed=seed, horizon=k, **extra)
                 m = p.meta
                 row = {key: m[key] for key in ("scenario", "seed", "horizon", "status", "reached_goal", "n_steps",
-                                              "deepening", "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
+                                              "deepening", "balance_weight", "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
                                               "compile_time_s", "n_posture_calls", "n_qp_solves", "final_goal_error")}
                 row.update({key: m["search"][key] for key in ("timeout_s", "max_posture_calls")})
                 rows.append(row)

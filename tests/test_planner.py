@@ -8,6 +8,7 @@ from __future__ import annotations
 
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.optimize import linprog
@@ -196,6 +197,43 @@ def test_deepening_is_cut_to_four_layers_in_all(flat):
         assert p.meta["deepening"] == cut and p.meta["search"]["deepening"] == cut, (horizon, asked, p.meta["deepening"])
 
 
+def test_balance_term_is_the_weighted_distance_of_the_com_outside_the_other_feets_support():
+    """Φ's balance term against an LP oracle that shares no code with vfi_jax.support
+    (``sim.validate.balance_margin``: signed L1 distance, 16-edge pyramids): zero with the
+    CoM inside the support of the feet other than the slowest, and between the L1
+    distance / √2 and the L1 distance outside it (a Euclidean distance), torso pushed
+    back from flat_ground's start stance."""
+    from vfi_jax import planner as pl
+    from vfi_jax.planner import Node
+    from vfi_jax.robot import forward_kinematics
+    from vfi_jax.sim.validate import balance_margin
+
+    sc = scm.with_search(scm.load_scenario("flat_ground"), balance_weight=2.0)
+    q0 = np.asarray(scm.start_configuration(sc, 0))
+    stance = pl._stance_np(scm.start_stance(sc, q0))
+    nodes = []
+    for dx in (0.0, -0.15, -0.25):
+        q = q0.copy()
+        q[4] += dx
+        nodes.append(Node(dx, 1.0, data=pl._Step(q=q, stance=stance)))
+    pl.add_balance_term(sc, nodes)
+    others = [f for f in range(6) if f != pl.slowest_foot(sc, stance)]
+    r = np.asarray(sc.robot.foot_radius)[others, None]
+    points = stance["feet"][others] - r * stance["normals"][others]
+    mu = [sc.params.friction_margin * sc.friction] * len(others)
+    for node in nodes:
+        com = np.asarray(forward_kinematics(sc.robot, jnp.asarray(node.data.q)).com)
+        l1 = balance_margin(com[:2], points, stance["normals"][others], mu, sc.params.support.max_normal_force)
+        term = (node.potential - 1.0) / 2.0
+        if node.key == 0.0:
+            assert l1 > 0.02 and term == 0.0, (l1, term)
+        else:  # the polygon is inner (8-edge pyramids): up to a few mm further out than the oracle's
+            assert l1 < -0.01 and -l1 / np.sqrt(2) - 0.005 <= term <= -l1 + 0.005, (node.key, l1, term)
+    off = [Node(0, 1.0, data=nodes[-1].data)]
+    pl.add_balance_term(scm.with_search(sc, balance_weight=0.0), off)
+    assert off[0].potential == 1.0
+
+
 @pytest.fixture(scope="module")
 def wall():
     """wall_walking at its goal (0.5 m ahead, past the pit's start) from the start of
@@ -247,9 +285,10 @@ def test_deepening_frees_chimney_walking_seed_3s_stranded_rear_foot():
     and sidesteps until it times out after 111 steps (docs/planner_results.md). One layer
     of deepening (``search.deepening``, off by default) sees R2 → wall_right, then
     R3 → wall_right, and the plan reaches the goal with every foot on floor_end,
-    self-consistent."""
+    self-consistent. Without Φ's balance term (the scenario's since 2026-12-20; with it
+    seed 3 fails with or without deepening)."""
     sc = scm.load_scenario("chimney_walking")
-    p = plan(sc, seed=3, deepening=1)
+    p = plan(sc, seed=3, deepening=1, balance_weight=0.0)
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
     assert list(p.stance_surface[-1]) == [sc.surface_names.index("floor_end")] * 6, p.stance_surface[-1]
     check_plan(sc, p)

@@ -9,6 +9,8 @@ executed; the search repeats from there (subtrees already expanded are reused).
 Potential of a node (m): Φ = Σ_feet L_f + w_t L_torso, where L is the remaining length of
 a guide polyline from the point (the foot centre of the stance, the witness torso
 position): the distance to its closest point plus the arc length from there to the end.
+With ``balance_weight`` w_b > 0, Φ += w_b · how far (m) the witness CoM lies outside the
+support polygon of the stance's feet other than its slowest one (:func:`add_balance_term`).
 
 Backing-up rule (docs/planner.md). Every executed stance is remembered; a branch whose
 first step returns to a remembered stance is not admissible. At each node:
@@ -249,6 +251,54 @@ def node_potential(sc: scm.Scenario, q, feet) -> float:
     return total + sc.search.torso_weight * remaining_length(np.asarray(q)[4:7], np.asarray(g.torso)[:nt])
 
 
+def slowest_foot(sc: scm.Scenario, stance_np: dict) -> int:
+    """The contact foot of a stance with the most of its guide left (remaining length)."""
+    g = sc.guide
+    gf, nf = np.asarray(g.feet), np.asarray(g.n_feet_waypoints)
+    feet, contact = np.asarray(stance_np["feet"]), np.asarray(stance_np["in_contact"])
+    left = [remaining_length(feet[i], gf[i, : nf[i]]) if contact[i] else -np.inf for i in range(len(feet))]
+    return int(np.argmax(left))
+
+
+@jax.jit
+def _coms(robot, q):
+    """Whole-body CoM (B, 3) of configurations q (B, 25)."""
+    from vfi_jax.robot import forward_kinematics
+
+    return jax.vmap(lambda x: forward_kinematics(robot, x).com)(q)
+
+
+_INFEASIBLE = 0.1  # m: the balance term's distance where the other feet cannot hold the robot at all
+
+
+def add_balance_term(sc: scm.Scenario, nodes: list) -> None:
+    """Add Φ's balance term (``search.balance_weight`` w_b) to the nodes' potentials: w_b ·
+    max(0, d), d the signed distance (m, positive outside) of the witness posture's CoM to
+    the support polygon of the stance's contact feet other than its slowest one — how far
+    the robot has left the foot it must lift next behind. One batched call, padded to a
+    multiple of 32 nodes so that layers of any size share few compiled shapes."""
+    w = sc.search.balance_weight
+    if w == 0 or not nodes:
+        return
+    from vfi_jax.support import com_margin, support_polygons
+
+    n = len(nodes)
+    idx = list(range(n)) + [0] * (-n % 32)
+    st = [nodes[i].data.stance for i in idx]
+    feet = np.stack([s["feet"] for s in st])
+    normals = np.stack([s["normals"] for s in st])
+    contact = np.stack([s["in_contact"] for s in st])
+    contact[np.arange(len(idx)), [slowest_foot(sc, s) for s in st]] = False
+    env, p = sc.problem.env, sc.params
+    mu = p.friction_margin * np.asarray(env.friction)[np.clip(np.stack([s["surface"] for s in st]), 0, None)]
+    points = feet - np.asarray(sc.robot.foot_radius)[None, :, None] * normals
+    com = _coms(sc.robot, jnp.asarray(np.stack([nodes[i].data.q for i in idx])))
+    poly = support_polygons(jnp.asarray(points), jnp.asarray(normals), jnp.asarray(contact), jnp.asarray(mu), p.support)
+    d = np.where(np.asarray(poly.feasible), np.asarray(com_margin(poly, com)), _INFEASIBLE)
+    for node, di in zip(nodes, d[:n]):
+        node.potential += w * max(0.0, float(di))
+
+
 def stance_key(stance_np: dict, resolution: float = 0.005):
     """A hashable stance identity: surfaces and foot centres on a ``resolution`` grid (m)."""
     return (tuple(np.asarray(stance_np["surface"]).tolist()),
@@ -379,6 +429,7 @@ def _posture_expander(sc: scm.Scenario, counters: _Counters, deadline: float = f
             step = _Step(q=res.q[j], stance=stance, foot=f, surface=s,
                          trajectory=res.trajectory[j, :L], stage=res.trajectory_stage[j, :L])
             nodes[i].children.append(_node(sc, res.q[j], stance, nodes[i], step))
+        add_balance_term(sc, [c for n in nodes for c in n.children])
     return expand
 
 
@@ -472,6 +523,7 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
         sc = scm.with_search(sc, deepening=4 - sc.search.horizon)
     q0 = scm.start_configuration(sc, seed)
     root = _node(sc, q0, _stance_np(scm.start_stance(sc, q0)))
+    add_balance_term(sc, [root])
     counters = _Counters()
     t0 = time.perf_counter()
     moves_done = []
@@ -521,6 +573,7 @@ def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
     meta = {
         "scenario": sc.name, "scenario_source": sc.source, "seed": seed, "horizon": sc.search.horizon,
         "deepening": sc.search.deepening,
+        "balance_weight": sc.search.balance_weight,
         "status": trace.status.name, "reached_goal": trace.status == PlanStatus.REACHED_GOAL,
         "n_steps": len(trace.moves), "n_stance_changes": 2 * len(trace.moves),
         "n_backups": sum(1 for m in trace.moves if m[2] == Move.BACKUP),

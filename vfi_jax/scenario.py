@@ -68,6 +68,7 @@ _SEARCH_FIELDS = {
     "torso_weight": cfg.Field(cfg.Float(min=0.0), 2.0),
     "max_backups": cfg.Field(cfg.Int(min=0), 8),
     "deepening": cfg.Field(cfg.Int(min=0), 0),
+    "balance_weight": cfg.Field(cfg.Float(min=0.0), 0.0),
     "batch_size": cfg.Field(cfg.Int(min=1), 8),
 }
 SCENARIO_SCHEMA = cfg.Record({
@@ -112,6 +113,8 @@ class SearchSettings:
     torso's remaining path length in the potential. max_backups: backing-up moves allowed
     in a row before the plan fails. deepening: layers searched beyond the horizon where
     no branch to the horizon makes progress (0: none; never deeper than 4 layers in all).
+    balance_weight: w_b of Φ's term w_b · (how far, m, the witness CoM lies outside the
+    support of the stance's other feet than its slowest one; 0: off).
     batch_size: posture calls per compiled ``expand``.
     """
 
@@ -124,6 +127,7 @@ class SearchSettings:
     torso_weight: float = 2.0
     max_backups: int = 8
     deepening: int = 0
+    balance_weight: float = 0.0
     batch_size: int = 8
 
 

@@ -35,3 +35,7 @@ guide:
 search:
   horizon: 1
   max_steps: 120
+  # Φ's balance term (docs/planner.md): a stance whose CoM lies outside the support of its
+  # feet other than the slowest one costs 5 × that distance, so the rear feet are not left
+  # behind the support; measured: 23–37 steps instead of 27–55 (docs/planner_results.md)
+  balance_weight: 5.0
