@@ -52,6 +52,7 @@ import numpy as np
 from vfi_jax import machine
 from vfi_jax import posture as pm
 from vfi_jax import scenario as scm
+from vfi_jax.support import com_margin, support_polygons
 
 
 class PlanStatus(enum.IntEnum):
@@ -280,8 +281,6 @@ def add_balance_term(sc: scm.Scenario, nodes: list) -> None:
     w = sc.search.balance_weight
     if w == 0 or not nodes:
         return
-    from vfi_jax.support import com_margin, support_polygons
-
     n = len(nodes)
     idx = list(range(n)) + [0] * (-n % 32)
     st = [nodes[i].data.stance for i in idx]
