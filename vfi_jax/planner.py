@@ -243,22 +243,25 @@ def remaining_length(p, waypoints):
     return float(d[k] + (1 - t[k]) * L[k] + L[k + 1:].sum())
 
 
-def node_potential(sc: scm.Scenario, q, feet) -> float:
-    """Φ (m) of a witness posture q (25,) with stance foot centres ``feet`` (6, 3)."""
+def feet_left(sc: scm.Scenario, feet) -> list[float]:
+    """Remaining length (m) of each foot's guide from the stance foot centres ``feet`` (6, 3)."""
     g = sc.guide
     gf, nf = np.asarray(g.feet), np.asarray(g.n_feet_waypoints)  # one transfer, then NumPy
-    total = sum(remaining_length(feet[i], gf[i, : nf[i]]) for i in range(len(feet)))
+    return [remaining_length(feet[i], gf[i, : nf[i]]) for i in range(len(feet))]
+
+
+def node_potential(sc: scm.Scenario, q, feet) -> float:
+    """Φ (m) of a witness posture q (25,) with stance foot centres ``feet`` (6, 3),
+    without the balance term (:func:`add_balance_term`)."""
+    g = sc.guide
     nt = int(g.n_torso_waypoints)
-    return total + sc.search.torso_weight * remaining_length(np.asarray(q)[4:7], np.asarray(g.torso)[:nt])
+    return sum(feet_left(sc, feet)) + sc.search.torso_weight * remaining_length(np.asarray(q)[4:7], np.asarray(g.torso)[:nt])
 
 
 def slowest_foot(sc: scm.Scenario, stance_np: dict) -> int:
     """The contact foot of a stance with the most of its guide left (remaining length)."""
-    g = sc.guide
-    gf, nf = np.asarray(g.feet), np.asarray(g.n_feet_waypoints)
-    feet, contact = np.asarray(stance_np["feet"]), np.asarray(stance_np["in_contact"])
-    left = [remaining_length(feet[i], gf[i, : nf[i]]) if contact[i] else -np.inf for i in range(len(feet))]
-    return int(np.argmax(left))
+    left = feet_left(sc, np.asarray(stance_np["feet"]))
+    return int(np.argmax(np.where(np.asarray(stance_np["in_contact"]), left, -np.inf)))
 
 
 @jax.jit
