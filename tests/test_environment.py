@@ -72,3 +72,25 @@ def test_bad_surfaces_are_rejected():
         envm.make_environment([], [envm.Surface(np.array([0, 0, 1.0]), np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.2]]))])
     with pytest.raises(ValueError, match="non-zero finite"):
         envm.rectangle_surface([0, 0, 0], [0, 0, 0], [1, 0, 0], (1, 1))
+
+
+def test_inset_surface_moves_every_edge_inward_by_the_margin():
+    rect = envm.rectangle_surface([1.2, 0.0, 0.0], [0, 0, 1], [1, 0, 0], [0.4, 0.34])
+    small = envm.inset_surface(rect, 0.03)
+    np.testing.assert_allclose(small.vertices, envm.rectangle_surface([1.2, 0, 0], [0, 0, 1], [1, 0, 0], [0.37, 0.31]).vertices,
+                               atol=1e-12)
+    # a tilted triangle: each inset vertex lies exactly m inside both edges it joins,
+    # inside the third one, and in the patch's plane
+    n = np.array([0.0, -1.0, 1.0]) / np.sqrt(2)
+    tri = envm.Surface(n, np.array([[0.0, 0, 0], [1.0, 0, 0], [0.2, 0.5, 0.5]]), 0.7, "tri")
+    m = 0.02
+    ins = envm.inset_surface(tri, m)
+    bn, bp = envm.boundary_planes(tri)
+    signed = np.einsum("vkj,kj->vk", ins.vertices[:, None, :] - bp[None], bn)  # (vertex, edge)
+    for k in range(3):
+        np.testing.assert_allclose(signed[k, [k - 1, k]], -m, atol=1e-12)
+        assert signed[k, (k + 1) % 3] < -m
+    np.testing.assert_allclose((ins.vertices - tri.vertices[0]) @ n, 0, atol=1e-12)
+    assert envm.inset_surface(tri, 0.0) is tri
+    with pytest.raises(ValueError, match="too small"):
+        envm.inset_surface(rect, 0.35)

@@ -83,6 +83,36 @@ def test_generated_foot_guides_climb_with_the_torso():
         assert end[2] == pytest.approx(torso_end[2] + home_dz, abs=1e-9)
 
 
+def _inside_by(sc, p, radius):
+    """How far (m) the contact point of foot centre p lies inside its patch's boundary."""
+    _, k = scm.foot_on_nearest_surface(p, sc.surfaces, radius)
+    s = sc.surfaces[k]
+    bn, bp = boundary_planes(s)
+    return -np.max(np.einsum("kj,kj->k", bn, p - radius * s.normal - bp))
+
+
+def test_patch_margin_keeps_generated_foot_waypoints_inside_their_patches(tmp_path):
+    # chimney_walking's generated guides run along the bottom edge of the walls and end at
+    # floor_end's edge; with guide.patch_margin m every generated waypoint lies ≥ m inside
+    d = yaml.safe_load(scm._resolve("chimney_walking", "scenarios").read_text())
+    plain = scm.load_scenario(_write(tmp_path, d, "plain.yaml"))
+    d["guide"]["patch_margin"] = 0.03
+    inset = scm.load_scenario(_write(tmp_path, d, "inset.yaml"))
+    r = float(plain.robot.foot_radius[0])
+    nf = np.asarray(plain.guide.n_feet_waypoints)
+    margins = {name: np.array([_inside_by(sc, p, r) for f in range(6) for p in np.asarray(sc.guide.feet[f])[: nf[f]]])
+               for name, sc in (("plain", plain), ("inset", inset))}
+    assert margins["plain"].min() < 0.01  # the test can fail: without the margin some lie at an edge
+    assert margins["inset"].min() >= 0.03 - 1e-12
+    # waypoints already 3 cm inside do not move; each lies on the same surface as before
+    far = margins["plain"] >= 0.03
+    a = np.concatenate([np.asarray(plain.guide.feet[f])[: nf[f]] for f in range(6)])
+    b = np.concatenate([np.asarray(inset.guide.feet[f])[: nf[f]] for f in range(6)])
+    np.testing.assert_allclose(a[far], b[far], atol=1e-12)
+    assert [scm.foot_on_nearest_surface(p, plain.surfaces, r)[1] for p in a] == \
+        [scm.foot_on_nearest_surface(p, plain.surfaces, r)[1] for p in b]
+
+
 def _write(tmp_path, data, name="s.yaml"):
     p = tmp_path / name
     p.write_text(yaml.safe_dump(data))
@@ -108,6 +138,8 @@ def _flat():
         (lambda d: d.update(planner="nonexistent"), "planner", "unknown planner"),
         (lambda d: d.update(robot="nonexistent"), "robot", "unknown robot"),
         (lambda d: d["guide"].update(feet={"L9": [[0, 0, 0]]}), "guide.feet.L9", "unknown leg"),
+        (lambda d: d["guide"].update(patch_margin=-0.01), "guide.patch_margin", "≥ 0"),
+        (lambda d: d["guide"].update(patch_margin=5.0), "guide.patch_margin", "too small for an inset"),
     ],
 )
 def test_bad_scenarios(tmp_path, mutate, key, words):

@@ -133,6 +133,26 @@ def boundary_planes(surface: Surface):
     return out, v
 
 
+def inset_surface(surface: Surface, margin: float) -> Surface:
+    """The patch shrunk by ``margin`` (m): every edge moved ``margin`` inward in the patch's
+    plane (the points of the patch at least ``margin`` from its boundary). Raises
+    ValueError when the patch is too small for the margin."""
+    if margin == 0:
+        return surface
+    out, v = boundary_planes(surface)
+    e = np.roll(v, -1, axis=0) - v
+    inset = []
+    for k in range(len(v)):  # vertex k joins edge k − 1 and edge k, both moved inward
+        # v_k − m out_{k−1} + s e_{k−1} = v_k − m out_k + t e_k  (least squares, in the plane)
+        st = np.linalg.lstsq(np.stack([e[k - 1], -e[k]], axis=1), margin * (out[k - 1] - out[k]), rcond=None)[0]
+        inset.append(v[k] - margin * out[k - 1] + st[0] * e[k - 1])
+    inset = np.stack(inset)
+    e_in = np.roll(inset, -1, axis=0) - inset
+    if np.any(np.einsum("kj,kj->k", e_in, e) <= 0):  # an edge vanished or turned over
+        raise ValueError(f"patch {surface.name!r} is too small for an inset of {margin} m")
+    return Surface(surface.normal, inset, surface.friction, surface.name)
+
+
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class Environment:

@@ -27,7 +27,9 @@ plane, inside its boundary), else the scenario is rejected with a ``ConfigError`
 Generated foot guides: at each torso waypoint the home foot position is carried along
 with the torso pose and projected onto the nearest contact patch (its closest point, one
 foot radius off the surface along the normal). So a foot whose floor ends beside a wall is
-guided onto the wall — the design of the wall scenarios.
+guided onto the wall — the design of the wall scenarios. With ``guide.patch_margin`` m > 0
+the point is the closest one at least m inside the patch's boundary (default 0: on the
+boundary where the home position lies beyond it).
 """
 
 from __future__ import annotations
@@ -96,6 +98,7 @@ SCENARIO_SCHEMA = cfg.Record({
         "torso": cfg.Array((None, 3)),
         "yaw": cfg.Field(cfg.Nullable(cfg.Array((None,))), None),
         "feet": cfg.Field(cfg.Nullable(cfg.Table(cfg.Array((None, 3)))), None),
+        "patch_margin": cfg.Field(cfg.Float(min=0.0), 0.0),
     }),
     "search": cfg.Field(cfg.Record(_SEARCH_FIELDS), {k: f.default for k, f in _SEARCH_FIELDS.items()}),
 })
@@ -216,12 +219,15 @@ def _closest_on_patch(p, surf: envm.Surface):
     return best
 
 
-def foot_on_nearest_surface(p, surfaces, radius):
+def foot_on_nearest_surface(p, surfaces, radius, inset=None):
     """(foot centre, surface index): p projected onto the nearest patch, one foot radius
-    off it along its normal."""
+    off it along its normal. ``inset``: the patches shrunk by a margin
+    (``environment.inset_surface``), same order; the nearest patch is chosen as before,
+    and p is projected onto its shrunk copy."""
     cands = [_closest_on_patch(p, s) for s in surfaces]
     k = int(np.argmin([np.linalg.norm(c - p) for c in cands]))
-    return cands[k] + radius * surfaces[k].normal, k
+    c = cands[k] if inset is None else _closest_on_patch(p, inset[k])
+    return c + radius * surfaces[k].normal, k
 
 
 def _home_feet(robot):
@@ -245,6 +251,10 @@ def _guide(d, robot, surfaces, leg_names, source):
             raise cfg.ConfigError(source, f"guide.feet.{name}", f"unknown leg (legs: {', '.join(leg_names)})")
     home = _home_feet(robot)
     radius = np.asarray(robot.foot_radius)
+    try:
+        inset = [envm.inset_surface(sf, d["patch_margin"]) for sf in surfaces]
+    except ValueError as err:
+        raise cfg.ConfigError(source, "guide.patch_margin", str(err)) from None
     feet = []
     for i, name in enumerate(leg_names):
         if name in given:
@@ -254,7 +264,7 @@ def _guide(d, robot, surfaces, leg_names, source):
         for t, y in zip(torso, yaw):
             c, s_ = np.cos(y), np.sin(y)  # the home offset turned by the waypoint's yaw
             p = t + np.array([c * home[i, 0] - s_ * home[i, 1], s_ * home[i, 0] + c * home[i, 1], home[i, 2]])
-            pts.append(foot_on_nearest_surface(p, surfaces, radius[i])[0])
+            pts.append(foot_on_nearest_surface(p, surfaces, radius[i], inset)[0])
         feet.append(np.stack(pts))
     return gm.make_guide(feet, torso, rot)
 
