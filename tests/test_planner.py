@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import yaml
 from scipy.optimize import linprog
 
 from conftest import contact_wrench_matrix
@@ -278,16 +279,39 @@ def test_gap_crossing_seed_0_reaches_the_goal():
     check_plan(sc, p)
 
 
+def _chimney_walking_on_edges(tmp_path):
+    """chimney_walking as it was before its guide.patch_margin (0.03 m): the generated foot
+    guides on the walls' bottom edge and floor_end's edge."""
+    d = yaml.safe_load(scm._resolve("chimney_walking", "scenarios").read_text())
+    assert d["guide"].pop("patch_margin") > 0
+    path = tmp_path / "chimney_walking.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return scm.load_scenario(path)
+
+
+@pytest.mark.slow  # ~4 min on 2 cores (25 steps, 233 s in plan_all)
+def test_chimney_walking_seed_3_places_its_rear_feet_off_the_walls_edge():
+    """Regression: with the foot guides on the walls' bottom edge (z = 0.036 on a patch
+    from 0.03) R3 could be lifted but not placed there, and seed 3 walked to and fro until
+    its step limit (120 steps, docs/planner_results.md); with them 3 cm inside
+    (``guide.patch_margin``) it reaches the goal, self-consistent."""
+    sc = scm.load_scenario("chimney_walking")
+    p = plan(sc, seed=3)
+    assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
+    check_plan(sc, p)
+
+
 @pytest.mark.slow  # ~5 min on 2 cores (34 steps; passed locally in 269 s)
-def test_deepening_frees_chimney_walking_seed_3s_stranded_rear_foot():
+def test_deepening_frees_chimney_walking_seed_3s_stranded_rear_foot(tmp_path):
     """At horizon 1 alone R3 is stranded on floor_start's edge (x = 0.30) with the front
     feet on floor_end, unable to lift without a right foot on the wall, and the plan creeps
     and sidesteps until it times out after 111 steps (docs/planner_results.md). One layer
     of deepening (``search.deepening``, off by default) sees R2 → wall_right, then
     R3 → wall_right, and the plan reaches the goal with every foot on floor_end,
     self-consistent. Without Φ's balance term (the scenario's since 2026-12-20; with it
-    seed 3 fails with or without deepening)."""
-    sc = scm.load_scenario("chimney_walking")
+    seed 3 fails with or without deepening), and with the guides on the patches' edges
+    (``guide.patch_margin`` 0, the scenario's 0.03 since 2026-12-20)."""
+    sc = _chimney_walking_on_edges(tmp_path)
     p = plan(sc, seed=3, deepening=1, balance_weight=0.0)
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
     assert list(p.stance_surface[-1]) == [sc.surface_names.index("floor_end")] * 6, p.stance_surface[-1]

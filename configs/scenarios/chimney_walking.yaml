@@ -31,6 +31,11 @@ goal:
   torso: [1.05, 0.0, 0.0997]
   tolerance: 0.06
 guide:
+  # generated foot waypoints at least 3 cm inside their patches: without it the feet's
+  # guides run along the walls' bottom edge (z = 0.036 on a patch from 0.03) and end on
+  # floor_end's edge, where the rear feet cannot be placed (seed 3 stalled there;
+  # docs/planner_results.md)
+  patch_margin: 0.03
   torso: [[0.0, 0.0, 0.0997], [0.3, 0.0, 0.12], [0.8, 0.0, 0.12], [1.05, 0.0, 0.0997]]
 search:
   horizon: 1
