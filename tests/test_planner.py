@@ -289,7 +289,7 @@ def _chimney_walking_on_edges(tmp_path):
     return scm.load_scenario(path)
 
 
-@pytest.mark.slow  # ~4 min on 2 cores (25 steps, 233 s in plan_all)
+@pytest.mark.slow  # ~5 min on 2 cores (25 steps; passed locally in 318 s)
 def test_chimney_walking_seed_3_places_its_rear_feet_off_the_walls_edge():
     """Regression: with the foot guides on the walls' bottom edge (z = 0.036 on a patch
     from 0.03) R3 could be lifted but not placed there, and seed 3 walked to and fro until
