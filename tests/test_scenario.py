@@ -95,6 +95,7 @@ def test_patch_margin_keeps_generated_foot_waypoints_inside_their_patches(tmp_pa
     # chimney_walking's generated guides run along the bottom edge of the walls and end at
     # floor_end's edge; with guide.patch_margin m every generated waypoint lies ≥ m inside
     d = yaml.safe_load(scm._resolve("chimney_walking", "scenarios").read_text())
+    d["guide"].pop("patch_margin", None)  # the scenario's own is 0.03
     plain = scm.load_scenario(_write(tmp_path, d, "plain.yaml"))
     d["guide"]["patch_margin"] = 0.03
     inset = scm.load_scenario(_write(tmp_path, d, "inset.yaml"))
