@@ -31,8 +31,9 @@ Other endings: the goal (the torso within ``tolerance`` of the goal position
 horizontally, and within ``height_tolerance`` vertically where the scenario gives one;
 every foot in contact), ``STEP_LIMIT`` (``max_steps`` moves), ``CALL_LIMIT`` (``max_posture_calls``
 made: a budget of work, so unlike the wall clock it ends a plan at the same point on a
-busy or idle machine) and ``TIMEOUT`` (wall clock); the two budgets are checked between
-layers. Lifting and placing a foot counts as two stance changes, as in the paper.
+busy or idle machine) and ``TIMEOUT`` (``timeout_s`` of wall clock, not counting the
+compiles of the expand call); the call budget is checked between layers, the clock also
+between the batches of a layer. Lifting and placing a foot counts as two stance changes, as in the paper.
 
 The search core :func:`search` works on any expansion function, so the rule is tested on
 abstract graphs as well as on scenarios.
@@ -145,6 +146,7 @@ def search(
     on_move: Callable[[Node, Node, Move], None] | None = None,
     out_of_budget: Callable[[], bool] | None = None,
     deepening: int = 0,
+    clock: Callable[[], float] = time.perf_counter,
 ) -> SearchTrace:
     """RHCP with the backing-up rule of the module docstring.
 
@@ -152,13 +154,14 @@ def search(
     all of one layer in one call. ``out_of_budget()``, asked before each layer like the
     timeout, ends the search with ``CALL_LIMIT`` once it returns True. Where no branch to
     the horizon makes progress, the search looks one layer deeper, up to ``deepening``
-    layers beyond ``horizon``, before it sidesteps or backs up. Returns the executed moves
-    and the final status.
+    layers beyond ``horizon``, before it sidesteps or backs up. ``timeout_s`` is measured
+    on ``clock`` (s; the planner's excludes compile time). Returns the executed moves and
+    the final status.
     """
-    t0 = time.perf_counter()
+    t0 = clock()
 
     def late():
-        return time.perf_counter() - t0 > timeout_s
+        return clock() - t0 > timeout_s
 
     trace = SearchTrace(PlanStatus.STEP_LIMIT)
     visited = {root.key}
@@ -350,12 +353,12 @@ class _Counters:
 
 
 def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: _Counters | None = None,
-                 deadline: float = float("inf")):
+                 deadline: float = float("inf"), clock: Callable[[], float] = time.perf_counter):
     """Solve posture calls (parent, foot, surface) of one layer in fixed-size batches.
 
     Args: q (P, 25) parent witness postures; ``stances`` P dicts of stance arrays;
-    ``pairs`` list of (parent index, foot, surface); ``deadline`` a ``time.perf_counter()``
-    value after which no further batch is started. Returns the ``PostureResult`` of
+    ``pairs`` list of (parent index, foot, surface); ``deadline`` a ``clock()`` value
+    after which no further batch is started. Returns the ``PostureResult`` of
     every pair as NumPy arrays with leading axis len(pairs), or None if the deadline
     stopped the layer (the calls made are still counted). Batches are padded to
     ``search.batch_size`` with copies of the first call, so one compiled function serves
@@ -371,7 +374,7 @@ def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: _Cou
     st = [stances[i] for i in idx]
     outs = []
     for k in range(0, n + n_pad, B):
-        if k > 0 and time.perf_counter() > deadline:
+        if k > 0 and clock() > deadline:
             return None
         args = (jnp.asarray(qs[k:k + B]), _stack_stances(st[k:k + B]), jnp.asarray(feet[k:k + B]), jnp.asarray(surf[k:k + B]))
         fn, c = _compiled_expand(sc.problem, B, args)
@@ -406,8 +409,9 @@ def _node(sc, q, stance, parent=None, step=None):
     )
 
 
-def _posture_expander(sc: scm.Scenario, counters: _Counters, deadline: float = float("inf")):
-    """The search's ``expand`` for posture calls. Past ``deadline`` (``time.perf_counter``)
+def _posture_expander(sc: scm.Scenario, counters: _Counters, deadline: float = float("inf"),
+                      clock: Callable[[], float] = time.perf_counter):
+    """The search's ``expand`` for posture calls. Past ``deadline`` (a ``clock()`` value)
     a layer stops between batches and its nodes stay unexpanded; the search then ends
     with ``TIMEOUT``."""
 
@@ -418,7 +422,7 @@ def _posture_expander(sc: scm.Scenario, counters: _Counters, deadline: float = f
         if not pairs:
             return
         res = expand_layer(sc, np.stack([n.data.q for n in nodes]), [n.data.stance for n in nodes], pairs, counters,
-                           deadline)
+                           deadline, clock)
         if res is None:
             for n in nodes:
                 n.children = None
@@ -539,9 +543,13 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
 
     s = sc.search
     budget = None if s.max_posture_calls is None else (lambda: counters.posture_calls >= s.max_posture_calls)
-    deadline = time.perf_counter() + s.timeout_s
-    trace = search(root, _posture_expander(sc, counters, deadline), _is_goal(sc), s.horizon, s.progress_tol,
-                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget, s.deepening)
+
+    def clock():  # planning time: the timeout does not count compiling the expand call
+        return time.perf_counter() - counters.compile_s
+
+    deadline = clock() + s.timeout_s
+    trace = search(root, _posture_expander(sc, counters, deadline, clock), _is_goal(sc), s.horizon, s.progress_tol,
+                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget, s.deepening, clock)
     wall = time.perf_counter() - t0
     return _assemble(sc, seed, root, trace, counters, wall)
 
