@@ -285,6 +285,31 @@ def test_a_mujoco_instability_warning_fails_the_simulation_check(short, sim, mon
     assert 0.0 < s.where["stopped_at"] <= 2 * model.opt.timestep  # the first step, not the reset time
 
 
+def test_a_diverging_replay_says_where_in_the_plan_it_stopped(short, sim, monkeypatch):
+    """The simulation check of a replay that diverges mid-plan names the sample, step and
+    stage being executed: here the force controller's torques turn NaN from the middle
+    sample's time on."""
+    from vfi_jax.sim import replay
+
+    sc, p = short
+    model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
+    times = replay.sample_times(p, sim)
+    k = len(times) // 2
+    t_bad = sim.replay["settle_s"] + times[k]
+    real = replay.balance_torques
+
+    def nan_late(model, d, sites, holding, *a, **kw):
+        tau, miss, normal = real(model, d, sites, holding, *a, **kw)
+        return (np.full_like(tau, np.nan) if d.time >= t_bad else tau), miss, normal
+
+    monkeypatch.setattr(replay, "balance_torques", nan_late)
+    checks, _ = replay.replay_checks(p, model, sc, sim)
+    s = next(c for c in checks if c.name == "simulation")
+    assert not s.passed and s.where["cause"] == "warning mjWARN_BADQACC"
+    assert s.where["sample"] in (k, k + 1), (s.where, k)
+    assert s.where["step"] == p.step[s.where["sample"]] and s.where["stage"] == p.stage[s.where["sample"]]
+
+
 # --- the replay's force controller -----------------------------------------------
 
 

@@ -279,7 +279,8 @@ def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:
                 diverged.update(cause="non-finite state", stopped_at=round(t + dt, 3))
             elif speed > rp["max_speed"]:
                 diverged.update(cause="speed", stopped_at=round(data.time, 3))
-            if diverged:
+            if diverged:  # where in the plan: the sample being executed, its step and stage
+                diverged.update(sample=i, step=int(plan.step[i]), stage=int(plan.stage[i]))
                 return False
         return True
 
