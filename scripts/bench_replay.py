@@ -6,6 +6,8 @@ posture (servo targets = the start angles, torso free):
 
   - ``mujoco C``: ``mj_step`` in a Python loop that sets ``ctrl`` every step (as the
     replay does), one plan;
+  - ``mujoco C ×P``: P such loops at once, one process each (P = ``--pools``), as
+    ``scripts/validate_all.py --jobs P`` replays plans: the batching MJX competes with;
   - ``mjx``: ``jax.vmap`` over B copies of ``mjx.step`` inside a ``lax.scan`` of
     ``--steps`` steps, one compiled call per batch (B = ``--sizes``);
 
@@ -15,14 +17,16 @@ agree for a batched replay to stand in for the C one). JSON with machine, versio
 dtype.
 
     python scripts/bench_replay.py                                   # CPU: B = 1, 16, 256
-    python scripts/bench_replay.py --sizes 1 256 4096 16384 --out benchmarks/replay_gpu.json
+    python scripts/bench_replay.py --sizes 1 256 4096 16384 --pools 4 16 --out benchmarks/replay_gpu.json
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import jax
@@ -48,6 +52,19 @@ def c_engine(model, qpos0, steps):
         data.ctrl[:] = ctrl
         mujoco.mj_step(model, data)
     return steps / (time.perf_counter() - t), data.qpos.copy()
+
+
+def _c_worker(xml, qpos0, steps):
+    return c_engine(mujoco.MjModel.from_xml_string(xml), qpos0, steps)[0]
+
+
+def c_pool(xml, qpos0, steps, procs):
+    """Steps/s of ``procs`` C engines stepping at once, one process each (all together)."""
+    with ProcessPoolExecutor(procs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(_c_worker, [xml] * procs, [qpos0] * procs, [10] * procs))  # start every worker first
+        t = time.perf_counter()
+        list(pool.map(_c_worker, [xml] * procs, [qpos0] * procs, [steps] * procs))
+        return procs * steps / (time.perf_counter() - t)
 
 
 def mjx_engine(model, qpos0, steps, batch, repeats):
@@ -77,6 +94,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", nargs="+", default=["flat_ground", "wall_walking"])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 256])
     ap.add_argument("--steps", type=int, default=200, help="simulation steps per call")
+    ap.add_argument("--pools", type=int, nargs="*", default=[2], help="processes of the C-engine pool rows")
+    ap.add_argument("--pool-steps", type=int, default=20000, help="steps per process in a pool row")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="benchmarks/replay_cpu.json")
     args = ap.parse_args(argv)
@@ -92,13 +111,22 @@ def main(argv=None) -> int:
     print(f"{'scenario':14s} {'engine':10s} {'B':>6s} {'compile s':>9s} {'steps/s':>11s} {'vs C':>7s} {'torso Δ (m)':>11s}")
     for name in args.scenarios:
         sc = scm.load_scenario(name)
-        model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
+        xml = scene_to_mjcf(sc, sim)
+        model = mujoco.MjModel.from_xml_string(xml)
         qpos0 = qpos_of(scm.start_configuration(sc, 0)[None])[0]
-        c_rate, c_qpos = c_engine(model, qpos0, args.steps)
+        c_rate = c_engine(model, qpos0, args.pool_steps)[0]  # timed as long as a pool row
+        c_qpos = c_engine(model, qpos0, args.steps)[1]
         rows.append({"scenario": name, "engine": "mujoco C", "batch": 1, "compile_s": 0.0, "steps_per_s": c_rate,
                      "torso_delta_m": 0.0})
         save()
         print(f"{name:14s} {'mujoco C':10s} {1:6d} {0.0:9.1f} {c_rate:11.0f} {1.0:7.2f} {0.0:11.2e}", flush=True)
+        for P in args.pools:
+            rate = c_pool(xml, qpos0, args.pool_steps, P)
+            rows.append({"scenario": name, "engine": f"mujoco C x{P} processes", "batch": P, "compile_s": 0.0,
+                         "steps_per_s": rate, "torso_delta_m": 0.0})
+            save()
+            print(f"{name:14s} {f'C x{P} proc':10s} {P:6d} {0.0:9.1f} {rate:11.0f} {rate / c_rate:7.2f} {0.0:11.2e}",
+                  flush=True)
         for B in args.sizes:
             comp, rate, qpos = mjx_engine(model, qpos0, args.steps, B, args.repeats)
             delta = float(np.linalg.norm(qpos[:3] - c_qpos[:3]))
