@@ -109,9 +109,9 @@ class SearchSettings:
     """RHCP settings (``search:`` of a scenario; docs/planner.md).
 
     horizon: depth k of the local search (1–4). max_steps: executed steps before giving
-    up. timeout_s: wall-clock limit (s) on planning,
-    compile time excluded. max_posture_calls: posture calls before giving
-    up (None: no limit; checked between layers). reach: a (foot, surface) pair is expanded only if
+    up. timeout_s: wall-clock limit (s) on planning, compile time excluded.
+    max_posture_calls: posture calls before giving up (None: no limit; checked between
+    layers). reach: a (foot, surface) pair is expanded only if
     the patch is within this distance of the foot (m). progress_tol: a branch counts as
     progress if it lowers the potential by at least this (m). torso_weight: weight of the
     torso's remaining path length in the potential. max_backups: backing-up moves allowed
