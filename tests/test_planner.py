@@ -172,9 +172,10 @@ def test_a_layer_stops_between_batches_at_the_deadline(flat):
 
 def test_the_timeout_does_not_count_compile_time(flat, monkeypatch):
     """A compile that takes longer than the whole timeout does not end the plan: here
-    every batch reports 2 s of compiling (and sleeps them), against a 1.5 s limit. Counted,
-    the first layer alone would end the plan with TIMEOUT and no step taken; excluded, the
-    plan takes its two steps (STEP_LIMIT) and reports the compile time it was told."""
+    every batch of posture calls reports 6 s of compiling (and sleeps them), against a
+    5 s limit. Counted, the first batch alone would end the plan with TIMEOUT and no step
+    taken; excluded, the plan takes its one step (STEP_LIMIT: the real planning time of
+    one layer is ~1 s) and reports the compile time it was told."""
     from vfi_jax import planner as pl
 
     sc = flat[0]
@@ -182,16 +183,16 @@ def test_the_timeout_does_not_count_compile_time(flat, monkeypatch):
 
     def slow(problem, batch, example):
         fn, c = real(problem, batch, example)
-        time.sleep(2.0)
-        return fn, c + 2.0
+        time.sleep(6.0)
+        return fn, c + 6.0
 
     monkeypatch.setattr(pl, "_compiled_expand", slow)
-    p = plan(sc, seed=0, max_steps=2, timeout_s=1.5)
+    p = plan(sc, seed=0, max_steps=1, timeout_s=5.0)
     assert p.status == PlanStatus.STEP_LIMIT, p.meta["status"]
-    assert p.meta["n_steps"] == 2
-    assert p.meta["compile_time_s"] >= 2.0 * p.meta["n_posture_calls"] / sc.search.batch_size
-    assert p.meta["planning_time_s"] > 1.5  # past the limit in wall-clock time
-
+    assert p.meta["n_steps"] == 1
+    batches = -(-p.meta["n_posture_calls"] // sc.search.batch_size)
+    assert p.meta["compile_time_s"] >= 6.0 * batches
+    assert p.meta["planning_time_s"] > 5.0  # past the limit in wall-clock time
 
 
 def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
