@@ -7,7 +7,7 @@ posture (servo targets = the start angles, torso free):
   - ``mujoco C``: ``mj_step`` in a Python loop that sets ``ctrl`` every step (as the
     replay does), one plan;
   - ``mujoco C ×P``: P such loops at once, one process each (P = ``--pools``), as
-    ``scripts/validate_all.py --jobs P`` replays plans: the batching MJX competes with;
+    ``scripts/validate_all.py --jobs P`` replays plans: what a batched MJX replay must beat;
   - ``mjx``: ``jax.vmap`` over B copies of ``mjx.step`` inside a ``lax.scan`` of
     ``--steps`` steps, one compiled call per batch (B = ``--sizes``);
 

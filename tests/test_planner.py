@@ -170,6 +170,7 @@ def test_a_layer_stops_between_batches_at_the_deadline(flat):
     assert res.success.shape == (len(pairs),) and full.posture_calls == len(pairs)
     assert full.qp_solves == int(res.qp_solves.sum())
 
+
 def test_the_timeout_does_not_count_compile_time(flat, monkeypatch):
     """A compile that takes longer than the whole timeout does not end the plan: here
     every batch of posture calls reports 6 s of compiling (and sleeps them), against a
