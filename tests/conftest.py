@@ -21,6 +21,14 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+# property tests draw the same examples on every run, so a CI run is reproducible (a random
+# draw once found a subnormal case on CI that local runs had never met, test_geometry);
+# `pytest --hypothesis-profile explore` draws fresh examples to hunt for more
+settings.register_profile("default", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("default")
 
 import vfi_jax  # noqa: F401, E402  (enables float64)
 

@@ -230,7 +230,9 @@ def test_squared_distances_are_nonnegative_and_grow_away(l, p, t):
         D2, _ = geometry.point_line_sq(t + step, np.eye(3), line)
         assert D2 > D
     Dp, Jp = geometry.point_point_sq(t, np.eye(3), p)
-    np.testing.assert_allclose(Dp, np.sum((t - p) ** 2), rtol=1e-12)
+    # XLA flushes subnormal results to zero (t − p ≈ 5e-161 gave 0 against NumPy's 8.7e-321):
+    # below the smallest normal float64 only the absolute error is meaningful
+    np.testing.assert_allclose(Dp, np.sum((t - p) ** 2), rtol=1e-12, atol=np.finfo(np.float64).tiny)
 
 
 @settings(max_examples=100, deadline=None)
