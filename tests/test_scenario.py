@@ -141,6 +141,9 @@ def _flat():
         (lambda d: d["guide"].update(feet={"L9": [[0, 0, 0]]}), "guide.feet.L9", "unknown leg"),
         (lambda d: d["guide"].update(patch_margin=-0.01), "guide.patch_margin", "≥ 0"),
         (lambda d: d["guide"].update(patch_margin=5.0), "guide.patch_margin", "too small for an inset"),
+        (lambda d: d.update(posture={"balance_margn": 0.02}), "posture.balance_margn", "unknown key"),
+        (lambda d: d.update(posture={"balance_margin": -0.02}), "posture.balance_margin", "≥ 0"),
+        (lambda d: d.update(posture={"tau_min": 0.5}), "posture.tau_min", "τ_min ≤ τ_max"),
     ],
 )
 def test_bad_scenarios(tmp_path, mutate, key, words):
@@ -150,6 +153,18 @@ def test_bad_scenarios(tmp_path, mutate, key, words):
         scm.load_scenario(_write(tmp_path, d))
     assert err.value.path == key, err.value
     assert words in str(err.value)
+
+
+def test_a_scenario_posture_section_overrides_its_planner_file(tmp_path):
+    d = _flat()
+    d["posture"] = {"balance_margin": 0.02, "blocking": {"L2": None}}
+    sc = scm.load_scenario(_write(tmp_path, d))
+    base = scm.load_scenario("flat_ground").params
+    assert base.balance_margin == 0.005 and sc.params.balance_margin == 0.02
+    # a table replaces the file's whole: only the legs it names keep a blocking foot
+    assert base.blocking[1] == 0 and sc.params.blocking == (-1,) * 6
+    others = {k: v for k, v in vars(sc.params).items() if k not in ("balance_margin", "blocking")}
+    assert others == {k: v for k, v in vars(base).items() if k not in ("balance_margin", "blocking")}
 
 
 def test_unknown_builtin_name():

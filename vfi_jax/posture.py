@@ -678,8 +678,9 @@ _POSTURE_FIELDS = {
     "trajectory_length": cfg.Int(min=2), "contact_rows": cfg.Str(choices=("linear", "squared")),
     "blocking": cfg.Table(cfg.Nullable(cfg.Str())),
 }
+POSTURE_SCHEMA = cfg.Record({k: cfg.Field(v, None) for k, v in _POSTURE_FIELDS.items()})
 PLANNER_SCHEMA = cfg.Record({
-    "posture": cfg.Record({k: cfg.Field(v, None) for k, v in _POSTURE_FIELDS.items()}),
+    "posture": POSTURE_SCHEMA,
     "support": cfg.Field(cfg.Record({
         "n_directions": cfg.Field(cfg.Int(min=3), None), "n_generators": cfg.Field(cfg.Int(min=3), None),
         "max_normal_force": cfg.Field(cfg.Nullable(_P), None), "box": cfg.Field(_P, None),
@@ -722,7 +723,15 @@ def posture_params_from_dict(data: dict, leg_names, source="<dict>") -> PostureP
     return params
 
 
-def load_posture_params(path=DEFAULT_PLANNER, leg_names=("L1", "L2", "L3", "R1", "R2", "R3")) -> PostureParams:
+def load_posture_params(path=DEFAULT_PLANNER, leg_names=("L1", "L2", "L3", "R1", "R2", "R3"),
+                        overrides=None, overrides_source=None) -> PostureParams:
     """Read a planner YAML (``configs/planner/default.yaml``) into :class:`PostureParams`;
-    a bad file raises :class:`vfi_jax.config.ConfigError` naming the key."""
-    return posture_params_from_dict(cfg.load(path, PLANNER_SCHEMA), tuple(leg_names), str(path))
+    a bad file raises :class:`vfi_jax.config.ConfigError` naming the key. ``overrides``
+    (a ``POSTURE_SCHEMA``-validated dict, e.g. a scenario's ``posture:`` section, read
+    from ``overrides_source``) replaces the file's ``posture:`` values it sets."""
+    data = cfg.load(path, PLANNER_SCHEMA)
+    set_ = {k: v for k, v in (overrides or {}).items() if v is not None}
+    if not set_:
+        return posture_params_from_dict(data, tuple(leg_names), str(path))
+    data = {**data, "posture": {**data["posture"], **set_}}
+    return posture_params_from_dict(data, tuple(leg_names), f"{overrides_source} (over {path})")

@@ -78,6 +78,7 @@ SCENARIO_SCHEMA = cfg.Record({
     "description": cfg.Field(cfg.Str(), ""),
     "robot": cfg.Field(cfg.Str(), "corin"),
     "planner": cfg.Field(cfg.Str(), "default"),
+    "posture": cfg.Field(pm.POSTURE_SCHEMA, {}),
     "friction": cfg.Field(cfg.Float(positive=True), 0.7),
     "surfaces": cfg.Table(_SURFACE, min_len=1),
     "obstacles": cfg.Field(cfg.Record({
@@ -277,7 +278,8 @@ def load_scenario(name_or_path=DEFAULT_SCENARIO) -> Scenario:
     source = str(path)
     d = cfg.load(path, SCENARIO_SCHEMA)
     robot = load_robot(_resolve(d["robot"], "robots", source, "robot"))
-    params = pm.load_posture_params(_resolve(d["planner"], "planner", source, "planner"), robot.leg_names)
+    params = pm.load_posture_params(_resolve(d["planner"], "planner", source, "planner"), robot.leg_names,
+                                    overrides=d["posture"], overrides_source=source)
     surfaces = tuple(_surface(n, s, d["friction"], source) for n, s in d["surfaces"].items())
     faces = []
     for n, b in d["obstacles"]["boxes"].items():

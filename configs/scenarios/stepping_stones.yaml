@@ -36,6 +36,11 @@ goal:
   tolerance: 0.06
 guide:
   torso: [[0.0, 0.0, 0.0997], [0.6, 0.0, 0.0997]]
+posture:
+  # the CoM 2 cm inside the support polygon instead of the planner's 5 mm: with 5 mm the
+  # physics replay passed 4 of these two scenarios' 10 plans (slips, a tip, a fall, and a
+  # tibia cut into an edge), with 2 cm 8 of 10, with 3 cm 7 (docs/validation.md)
+  balance_margin: 0.02
 search:
   horizon: 1
   max_steps: 80
