@@ -730,8 +730,8 @@ def load_posture_params(path=DEFAULT_PLANNER, leg_names=("L1", "L2", "L3", "R1",
     (a ``POSTURE_SCHEMA``-validated dict, e.g. a scenario's ``posture:`` section, read
     from ``overrides_source``) replaces the file's ``posture:`` values it sets."""
     data = cfg.load(path, PLANNER_SCHEMA)
-    set_ = {k: v for k, v in (overrides or {}).items() if v is not None}
-    if not set_:
+    given = {k: v for k, v in (overrides or {}).items() if v is not None}
+    if not given:
         return posture_params_from_dict(data, tuple(leg_names), str(path))
-    data = {**data, "posture": {**data["posture"], **set_}}
+    data = {**data, "posture": {**data["posture"], **given}}
     return posture_params_from_dict(data, tuple(leg_names), f"{overrides_source} (over {path})")
