@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
-from vfi_jax import cholesky, qp
+from vfi_jax import cholesky, qp, qp_kernel
 from vfi_jax import devices as dev
 from vfi_jax.qp_problems import (
     posture_cost,
@@ -83,17 +83,20 @@ def perturbed(probs, rng, scale=0.01):
 
 
 def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", warm=True, compact=True,
-               restart=False, devices="auto"):
+               restart=False, devices="auto", backend="ipm"):
     args = {k: jnp.asarray(v[:B], dtype) for k, v in probs.items()}
-    opts = dict(chunk=chunk, linalg=linalg, compact=compact, restart=restart, devices=devices)
+    opts = dict(chunk=chunk, linalg=linalg, compact=compact, restart=restart, devices=devices, backend=backend)
     first, best, r = timed(lambda: qp.solve_posture_qp(**args, **opts), reps)
     qd, s = np.asarray(r.qd, np.float64), np.asarray(r.s, np.float64)
     viol, gap = accuracy({k: v[:B] for k, v in probs.items()}, qd, s, f_ref)
     its = np.asarray(r.iterations)
     n_dev = dev.count(devices)
-    name = (f"ours (chunk {chunk}{'' if linalg == 'auto' else ', ' + linalg}{'' if compact else ', no compaction'}"
+    kind = f", fused Pallas kernel, {qp_kernel.NUM_WARPS} warps" if backend == "pallas" else (
+        f"{'' if linalg == 'auto' else ', ' + linalg}{'' if compact else ', no compaction'}")
+    name = (f"ours (chunk {chunk}{kind}"
             f"{', restart' if restart else ''}, {n_dev} device{'s' * (n_dev > 1)})")
-    row = dict(solver=name, restart=restart, devices=n_dev, dtype=jnp.dtype(dtype).name, B=B,
+    row = dict(solver=name, backend=backend, pallas_warps=qp_kernel.NUM_WARPS if backend == "pallas" else None,
+               restart=restart, devices=n_dev, dtype=jnp.dtype(dtype).name, B=B,
                compile_s=first - best,
                qps=B / best, viol=viol, gap=gap, it_med=float(np.median(its)),
                it_max=int(its.max()), solved=float(np.mean(np.asarray(r.status) == 0)))
@@ -214,6 +217,11 @@ def main():
                     help="chunk settings of our solver to compare (int, 'none' or 'auto')")
     ap.add_argument("--linalg", nargs="+", default=["auto"], choices=("auto",) + cholesky.METHODS,
                     help="Newton-matrix factorisations of our solver to compare")
+    ap.add_argument("--backend", nargs="+", default=["ipm"], choices=("ipm", "pallas"),
+                    help="our solver's backends: the XLA interior point, or the same method as one "
+                         "fused Pallas kernel per problem (GPU; interpret mode on a CPU)")
+    ap.add_argument("--pallas-warps", type=int, nargs="+", default=[qp_kernel.NUM_WARPS],
+                    help="warps per program of the fused kernel, one row each (GPU)")
     ap.add_argument("--compact", nargs="+", default=["on"], choices=("on", "off"),
                     help="compaction of unfinished lanes (solve_qp's compact) to compare")
     ap.add_argument("--restart", nargs="+", default=["off"], choices=("on", "off"),
@@ -248,12 +256,19 @@ def main():
     for B in sizes:
         if "ours" in run:
             for dt in a.dtypes:
-                settings = itertools.product(a.chunk, a.linalg, a.compact, a.restart, a.devices)
-                for ch, la, co, re, nd in settings:
+                variants = [("ipm", None)] * ("ipm" in a.backend)
+                variants += [("pallas", w) for w in a.pallas_warps] * ("pallas" in a.backend)
+                settings = itertools.product(variants, a.chunk, a.linalg, a.compact, a.restart, a.devices)
+                for (be, warps), ch, la, co, re, nd in settings:
+                    if be == "pallas" and (la != "auto" or co == "off" or re == "on"):
+                        continue  # linalg, compaction and restart are the XLA path's options
+                    if warps is not None and warps != qp_kernel.NUM_WARPS:
+                        qp_kernel.NUM_WARPS = warps
+                        jax.clear_caches()  # the kernel's warps are read when a call is traced
                     ch = None if ch == "none" else ch if ch == "auto" else int(ch)
                     rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch, la,
                                            warm=not a.no_warm, compact=co == "on", restart=re == "on",
-                                           devices=nd))
+                                           devices=nd, backend=be))
                     print(fmt(rows[-1]), flush=True)
         if "boxosqp" in run and B <= caps.get("boxosqp", B):
             rows.append(bench_boxosqp(probs, B, max(1, a.reps // 3), f_ref))

@@ -686,7 +686,7 @@ PLANNER_SCHEMA = cfg.Record({
         "max_normal_force": cfg.Field(cfg.Nullable(_P), None), "box": cfg.Field(_P, None),
     }), {}),
     "qp": cfg.Field(cfg.Record({
-        "backend": cfg.Field(cfg.Str(choices=("ipm", "jaxopt_osqp")), None),
+        "backend": cfg.Field(cfg.Str(choices=("ipm", "pallas", "jaxopt_osqp")), None),
         "linalg": cfg.Field(cfg.Str(choices=("auto",) + cholesky.METHODS), None),
         "compact": cfg.Field(cfg.Bool(), None),
         "restart": cfg.Field(cfg.Bool(), None),

@@ -54,8 +54,10 @@ violation ≤ 1e-9, objective gap ≤ 1e-9 relative), 1e-4 in float32 (measured 
 violation ≤ 1e-4, gap ≤ 1e-3; 13–15 % of the benchmark family's float32 solves end
 NUMERICAL_ERROR, three seeds of 300).
 
-``backend="jaxopt_osqp"`` solves the same problems with jaxopt's ``BoxOSQP`` (ADMM,
-imported lazily), a selectable alternative and a benchmark baseline.
+``backend="pallas"`` (``solve_posture_qp`` only, without ``restart``) runs the same method
+as one fused Pallas kernel per problem (``vfi_jax.qp_kernel``). ``backend="jaxopt_osqp"``
+solves the same problems with jaxopt's ``BoxOSQP`` (ADMM, imported lazily), a selectable
+alternative and a benchmark baseline.
 """
 
 from __future__ import annotations
@@ -69,10 +71,10 @@ from typing import Literal
 import jax
 import jax.numpy as jnp
 
-from vfi_jax import batching, cholesky
+from vfi_jax import batching, cholesky, qp_kernel
 from vfi_jax.devices import spread
 
-Backend = Literal["ipm", "jaxopt_osqp"]
+Backend = Literal["ipm", "pallas", "jaxopt_osqp"]
 
 _STEP_FRACTION = 0.99  # fraction of the step to the boundary of t, z > 0
 _CPU_CHUNK = 16  # chunk="auto" on CPU
@@ -608,12 +610,18 @@ def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend
         x, y, zu, zl, it, status = _ipm(
             kkt, q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter, jnp.where(run, obj0, 0), compact, restart
         )
+    elif backend == "pallas":
+        if not isinstance(kkt, _Posture) or restart:
+            raise ValueError("backend 'pallas' solves solve_posture_qp's problems, without restart")
+        x, y, zu, zl, it, status = qp_kernel.solve(
+            kkt, q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter, jnp.where(run, obj0, 0)
+        )
     elif backend == "jaxopt_osqp":
         x, y, zu, zl, it, status = _box_osqp(
             dense(), q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter
         )
     else:
-        raise ValueError(f"unknown QP backend {backend!r}; use 'ipm' or 'jaxopt_osqp'")
+        raise ValueError(f"unknown QP backend {backend!r}; use 'ipm', 'pallas' or 'jaxopt_osqp'")
     x = jnp.where(run, x, 0)
     y = jnp.where(run, y, 0)
     zu, zl = jnp.where(run, zu, 0), jnp.where(run, zl, 0)
@@ -668,9 +676,9 @@ def _options(dtype, tol, max_iter, backend, chunk, linalg):
     elif linalg not in cholesky.METHODS:
         raise ValueError(f"unknown linalg {linalg!r}; use 'auto' or one of {', '.join(cholesky.METHODS)}")
     if tol is None:
-        tol = default_tolerance(dtype) if backend == "ipm" else 1e-3
+        tol = 1e-3 if backend == "jaxopt_osqp" else default_tolerance(dtype)
     if max_iter is None:
-        max_iter = 50 if backend == "ipm" else 4000
+        max_iter = 4000 if backend == "jaxopt_osqp" else 50
     return tol, max_iter, chunk, linalg
 
 
@@ -718,7 +726,9 @@ def solve_qp(
       x0: optional (*B, n) warm start (e.g. the previous solution); None starts cold.
       tol: stopping tolerance (default ``default_tolerance(dtype)`` for "ipm", 1e-3 for
         "jaxopt_osqp"). max_iter: iteration cap (default 50 for "ipm", 4000 for OSQP).
-      backend: "ipm" (this module's interior-point method) or "jaxopt_osqp" (BoxOSQP).
+      backend: "ipm" (this module's interior-point method), "pallas" (the same method as
+        one fused kernel per problem, ``vfi_jax.qp_kernel``; ``solve_posture_qp`` only) or
+        "jaxopt_osqp" (BoxOSQP).
       devices: the flattened batch is split over this many of the default backend's
         devices, all of them for "auto" (on a CPU, one device per core: ``vfi_jax.devices``;
         measured, docs/qp.md, "Devices"); 1 keeps it on one.

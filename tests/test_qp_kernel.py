@@ -1,0 +1,136 @@
+"""The fused Pallas kernel of the posture QP (vfi_jax.qp_kernel, ``backend="pallas"``).
+
+On the CPU the kernel runs in Pallas's interpret mode, the same program a GPU compiles
+through Triton; that the kernel lowers to Triton at all is checked by lowering it for CUDA
+here. Oracles: the reference solvers through qpsolvers (``reference_posture``), and the
+XLA interior-point path, whose steps the kernel takes one for one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import jax
+import jax.numpy as jnp
+import pytest
+
+import vfi_jax  # noqa: F401  (float64)
+from vfi_jax import qp, qp_kernel
+from vfi_jax.qp import Status
+from vfi_jax.qp_problems import posture_cost, posture_violation, random_posture_qps, reference_posture, take
+
+VIOL, GAP = 1e-8, 1e-7
+F32_VIOL, F32_GAP = 2e-4, 2e-3
+K = 96
+
+
+def jnp_args(p, dtype=jnp.float64):
+    return {k: jnp.asarray(v, dtype) for k, v in p.items()}
+
+
+@pytest.fixture(scope="module")
+def family():
+    """96 posture-like problems, their reference optima, and the kernel's and the XLA
+    path's solutions."""
+    p = random_posture_qps(np.random.default_rng(21), K)
+    refs = [reference_posture(take(p, i)) for i in range(K)]
+    fused = qp.solve_posture_qp(**jnp_args(p), backend="pallas")
+    xla = qp.solve_posture_qp(**jnp_args(p))
+    return p, refs, *(jax.tree_util.tree_map(np.asarray, r) for r in (fused, xla))
+
+
+def test_kernel_matches_the_reference_solvers(family):
+    p, refs, r, _ = family
+    assert np.all(r.status == Status.SOLVED)
+    viol = np.array([posture_violation(take(p, i), r.qd[i], r.s[i]) for i in range(K)])
+    cost = np.array([posture_cost(take(p, i), r.qd[i], r.s[i]) for i in range(K)])
+    f_ref = np.array([ref[2] for ref in refs])
+    assert viol.max() <= VIOL
+    assert np.max(np.abs(cost - f_ref) / np.abs(f_ref)) <= GAP
+    np.testing.assert_allclose(r.objective, cost, rtol=1e-12, atol=1e-14)
+    assert np.all(r.primal_residual <= VIOL)
+
+
+def test_kernel_takes_the_xla_paths_steps(family):
+    """The same method: the same status everywhere and the same iterations on all but
+    round-off's share of lanes (a lane whose last step lands on the tolerance)."""
+    _, _, r, ref = family
+    np.testing.assert_array_equal(r.status, ref.status)
+    assert np.mean(r.iterations == ref.iterations) >= 0.99
+    assert np.max(np.abs(r.iterations - ref.iterations)) <= 1
+    np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-8)
+
+
+def test_statuses_of_the_kernel():
+    """Non-finite input, contradictory hard rows, the iteration cap: each its status, every
+    output finite, the other lanes solved."""
+    p = random_posture_qps(np.random.default_rng(22), 4)
+    p["J"][1, 0, 0] = np.nan
+    p["W"][2, -1] = -p["W"][2, -2]  # lane 2: a·q̇ ≤ −1 and −a·q̇ ≤ −1, both hard
+    p["w"][2, -2:] = -1.0
+    p["s_max"][2, -2:] = 0.0
+    r = qp.solve_posture_qp(**jnp_args(p), backend="pallas")
+    np.testing.assert_array_equal(np.asarray(r.status), [Status.SOLVED, Status.NON_FINITE_INPUT,
+                                                        Status.PRIMAL_INFEASIBLE, Status.SOLVED])
+    for leaf in jax.tree_util.tree_leaves(r):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    np.testing.assert_array_equal(np.asarray(r.qd[1]), 0.0)
+    capped = qp.solve_posture_qp(**jnp_args(take(p, slice(0, 1))), backend="pallas", max_iter=3)
+    assert int(capped.status[0]) == Status.MAX_ITER and int(capped.iterations[0]) == 3
+
+
+@pytest.mark.slow  # 35 s on the 2-core VM (two more interpret-mode compiles)
+def test_warm_start_and_loop_of_single_solves(family):
+    p, refs, r, _ = family
+    k = 6
+    sub = {key: v[:k] for key, v in p.items()}
+    x0 = jnp.asarray(np.concatenate([r.qd[:k], r.s[:k]], 1))
+    warm = qp.solve_posture_qp(**jnp_args(sub), x0=x0, backend="pallas")
+    assert np.all(np.asarray(warm.status) == Status.SOLVED)
+    for i in range(k):
+        f = posture_cost(take(sub, i), np.asarray(warm.qd[i]), np.asarray(warm.s[i]))
+        assert abs(f - refs[i][2]) <= GAP * abs(refs[i][2])
+        single = qp.solve_posture_qp(**jnp_args(take(sub, i)), backend="pallas")
+        assert int(single.iterations) == int(r.iterations[i])
+        np.testing.assert_allclose(single.qd, r.qd[i], atol=1e-10)
+
+
+@pytest.mark.slow  # 22 s on the 2-core VM
+def test_float32_to_stated_tolerance(family):
+    """float32: every SOLVED lane feasible to 2e-4; the objective within 2e-3 of the optimum
+    on all but 2 % of them. (Seed 21: one lane, optimum 2.8e-9 against a cost of 1.1e-4 at
+    q̇ = 0, stops SOLVED 26 % above it, where the XLA path ends NUMERICAL_ERROR; docs/qp.md.)"""
+    p, refs, _, _ = family
+    r = qp.solve_posture_qp(**jnp_args(p, jnp.float32), backend="pallas")
+    assert r.qd.dtype == jnp.float32
+    status = np.asarray(r.status)
+    assert np.all(np.isin(status, [Status.SOLVED, Status.NUMERICAL_ERROR]))
+    assert np.mean(status == Status.SOLVED) >= 0.85
+    assert np.all(np.isfinite(np.asarray(r.qd)))
+    gaps = []
+    for i in np.flatnonzero(status == Status.SOLVED):
+        qd, s = np.asarray(r.qd[i], np.float64), np.asarray(r.s[i], np.float64)
+        assert posture_violation(take(p, i), qd, s) <= F32_VIOL
+        gaps.append(abs(posture_cost(take(p, i), qd, s) - refs[i][2]) / abs(refs[i][2]))
+    assert np.mean(np.array(gaps) <= F32_GAP) >= 0.98
+
+
+def test_kernel_lowers_to_triton(monkeypatch):
+    """The program a GPU would compile: lowered for CUDA here (no GPU needed), every
+    operation of the kernel must have a Triton lowering."""
+    solve = qp_kernel.solve
+    monkeypatch.setattr(qp_kernel, "solve", lambda *a, **kw: solve(*a, **kw, interpret=False))
+    args = jnp_args(random_posture_qps(np.random.default_rng(23), 4))
+    fn = jax.jit(lambda a: qp.solve_posture_qp(**a, backend="pallas", chunk=None, devices=1))
+    text = fn.trace(args).lower(lowering_platforms=("cuda",)).as_text()
+    assert "__gpu$xla.gpu.triton" in text
+
+
+def test_pallas_backend_is_for_the_posture_qp_only():
+    n = 3
+    args = (np.eye(n), np.ones(n), np.zeros((0, n)), np.zeros(0), np.eye(n), -np.ones(n),
+            np.ones(n), np.full(n, -np.inf), np.full(n, np.inf))
+    with pytest.raises(ValueError, match="pallas"):
+        qp.solve_qp(*args, backend="pallas")
+    p = jnp_args(take(random_posture_qps(np.random.default_rng(24), 1), 0))
+    with pytest.raises(ValueError, match="restart"):
+        qp.solve_posture_qp(**p, backend="pallas", restart=True)
