@@ -32,7 +32,6 @@ import functools
 
 import jax
 import jax.numpy as jnp
-from jax.experimental import pallas as pl
 
 # the same constants as vfi_jax.qp (imported there from here would be circular: qp imports us)
 _STEP_FRACTION = 0.99
@@ -318,6 +317,8 @@ def solve(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0, *, interpret=None):
     (z_u, z_l the positive and negative parts of the signed multipliers). Vmapped, the
     batch becomes the kernel's grid. interpret: None runs Pallas's interpret mode on a CPU.
     The warps per program are ``NUM_WARPS``, read when the call is traced."""
+    from jax.experimental import pallas as pl  # lazy: 0.5 s of import, only for this backend
+
     H, p_s, W, soft = kkt.H, kkt.p_s, kkt.W, kkt.soft
     n, m, p = H.shape[-1], W.shape[0], b.shape[0]
     dtype = q.dtype
