@@ -29,10 +29,15 @@ def jnp_args(p, dtype=jnp.float64):
 
 @pytest.fixture(scope="module")
 def family():
-    """96 posture-like problems, their reference optima, and the kernel's and the XLA
-    path's solutions."""
+    """96 posture-like problems — lane 0 made primal infeasible (two contradictory hard
+    rows), lane 1 given a NaN — their reference optima (lanes ≥ 2), and the kernel's and the
+    XLA path's solutions (one batch each: every compile is paid once)."""
     p = random_posture_qps(np.random.default_rng(21), K)
-    refs = [reference_posture(take(p, i)) for i in range(K)]
+    p["W"][0, -1] = -p["W"][0, -2]  # a·q̇ ≤ −1 and −a·q̇ ≤ −1, both hard
+    p["w"][0, -2:] = -1.0
+    p["s_max"][0, -2:] = 0.0
+    p["J"][1, 0, 0] = np.nan
+    refs = [None, None] + [reference_posture(take(p, i)) for i in range(2, K)]
     fused = qp.solve_posture_qp(**jnp_args(p), backend="pallas")
     xla = qp.solve_posture_qp(**jnp_args(p))
     return p, refs, *(jax.tree_util.tree_map(np.asarray, r) for r in (fused, xla))
@@ -40,14 +45,15 @@ def family():
 
 def test_kernel_matches_the_reference_solvers(family):
     p, refs, r, _ = family
-    assert np.all(r.status == Status.SOLVED)
-    viol = np.array([posture_violation(take(p, i), r.qd[i], r.s[i]) for i in range(K)])
-    cost = np.array([posture_cost(take(p, i), r.qd[i], r.s[i]) for i in range(K)])
-    f_ref = np.array([ref[2] for ref in refs])
+    lanes = range(2, K)
+    assert np.all(r.status[2:] == Status.SOLVED)
+    viol = np.array([posture_violation(take(p, i), r.qd[i], r.s[i]) for i in lanes])
+    cost = np.array([posture_cost(take(p, i), r.qd[i], r.s[i]) for i in lanes])
+    f_ref = np.array([refs[i][2] for i in lanes])
     assert viol.max() <= VIOL
     assert np.max(np.abs(cost - f_ref) / np.abs(f_ref)) <= GAP
-    np.testing.assert_allclose(r.objective, cost, rtol=1e-12, atol=1e-14)
-    assert np.all(r.primal_residual <= VIOL)
+    np.testing.assert_allclose(r.objective[2:], cost, rtol=1e-12, atol=1e-14)
+    assert np.all(r.primal_residual[2:] <= VIOL)
 
 
 def test_kernel_takes_the_xla_paths_steps(family):
@@ -57,41 +63,38 @@ def test_kernel_takes_the_xla_paths_steps(family):
     np.testing.assert_array_equal(r.status, ref.status)
     assert np.mean(r.iterations == ref.iterations) >= 0.99
     assert np.max(np.abs(r.iterations - ref.iterations)) <= 1
-    np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-8)
+    solved = ref.status == Status.SOLVED  # (an infeasible lane's last iterate is no optimum)
+    np.testing.assert_allclose(r.objective[solved], ref.objective[solved], rtol=1e-8)
 
 
-def test_statuses_of_the_kernel():
-    """Non-finite input, contradictory hard rows, the iteration cap: each its status, every
-    output finite, the other lanes solved."""
-    p = random_posture_qps(np.random.default_rng(22), 4)
-    p["J"][1, 0, 0] = np.nan
-    p["W"][2, -1] = -p["W"][2, -2]  # lane 2: a·q̇ ≤ −1 and −a·q̇ ≤ −1, both hard
-    p["w"][2, -2:] = -1.0
-    p["s_max"][2, -2:] = 0.0
-    r = qp.solve_posture_qp(**jnp_args(p), backend="pallas")
-    np.testing.assert_array_equal(np.asarray(r.status), [Status.SOLVED, Status.NON_FINITE_INPUT,
-                                                        Status.PRIMAL_INFEASIBLE, Status.SOLVED])
+def test_statuses_of_the_kernel(family):
+    """Contradictory hard rows and non-finite input: each its status, every output finite,
+    zeros for the bad input."""
+    _, _, r, _ = family
+    assert int(r.status[0]) == Status.PRIMAL_INFEASIBLE
+    assert int(r.status[1]) == Status.NON_FINITE_INPUT
     for leaf in jax.tree_util.tree_leaves(r):
-        assert np.all(np.isfinite(np.asarray(leaf)))
-    np.testing.assert_array_equal(np.asarray(r.qd[1]), 0.0)
-    capped = qp.solve_posture_qp(**jnp_args(take(p, slice(0, 1))), backend="pallas", max_iter=3)
-    assert int(capped.status[0]) == Status.MAX_ITER and int(capped.iterations[0]) == 3
+        assert np.all(np.isfinite(leaf))
+    np.testing.assert_array_equal(r.qd[1], 0.0)
 
 
-@pytest.mark.slow  # 35 s on the 2-core VM (two more interpret-mode compiles)
-def test_warm_start_and_loop_of_single_solves(family):
+@pytest.mark.slow  # 50 s on the 2-core VM (three more interpret-mode compiles)
+def test_warm_start_single_solves_and_the_cap(family):
     p, refs, r, _ = family
+    sub = {key: v[2:8] for key, v in p.items()}
     k = 6
-    sub = {key: v[:k] for key, v in p.items()}
-    x0 = jnp.asarray(np.concatenate([r.qd[:k], r.s[:k]], 1))
+    x0 = jnp.asarray(np.concatenate([r.qd[2:8], r.s[2:8]], 1))
     warm = qp.solve_posture_qp(**jnp_args(sub), x0=x0, backend="pallas")
     assert np.all(np.asarray(warm.status) == Status.SOLVED)
     for i in range(k):
         f = posture_cost(take(sub, i), np.asarray(warm.qd[i]), np.asarray(warm.s[i]))
-        assert abs(f - refs[i][2]) <= GAP * abs(refs[i][2])
+        assert abs(f - refs[i + 2][2]) <= GAP * abs(refs[i + 2][2])
         single = qp.solve_posture_qp(**jnp_args(take(sub, i)), backend="pallas")
-        assert int(single.iterations) == int(r.iterations[i])
-        np.testing.assert_allclose(single.qd, r.qd[i], atol=1e-10)
+        assert int(single.iterations) == int(r.iterations[i + 2])
+        np.testing.assert_allclose(single.qd, r.qd[i + 2], atol=1e-10)
+    capped = qp.solve_posture_qp(**jnp_args(sub), backend="pallas", max_iter=3)
+    assert np.all(np.asarray(capped.status) == Status.MAX_ITER)
+    assert np.all(np.asarray(capped.iterations) == 3)
 
 
 @pytest.mark.slow  # 22 s on the 2-core VM
@@ -103,11 +106,12 @@ def test_float32_to_stated_tolerance(family):
     r = qp.solve_posture_qp(**jnp_args(p, jnp.float32), backend="pallas")
     assert r.qd.dtype == jnp.float32
     status = np.asarray(r.status)
-    assert np.all(np.isin(status, [Status.SOLVED, Status.NUMERICAL_ERROR]))
-    assert np.mean(status == Status.SOLVED) >= 0.85
+    assert status[0] == Status.PRIMAL_INFEASIBLE and status[1] == Status.NON_FINITE_INPUT
+    assert np.all(np.isin(status[2:], [Status.SOLVED, Status.NUMERICAL_ERROR]))
+    assert np.mean(status[2:] == Status.SOLVED) >= 0.85
     assert np.all(np.isfinite(np.asarray(r.qd)))
     gaps = []
-    for i in np.flatnonzero(status == Status.SOLVED):
+    for i in 2 + np.flatnonzero(status[2:] == Status.SOLVED):
         qd, s = np.asarray(r.qd[i], np.float64), np.asarray(r.s[i], np.float64)
         assert posture_violation(take(p, i), qd, s) <= F32_VIOL
         gaps.append(abs(posture_cost(take(p, i), qd, s) - refs[i][2]) / abs(refs[i][2]))

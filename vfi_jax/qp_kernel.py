@@ -33,17 +33,7 @@ import functools
 import jax
 import jax.numpy as jnp
 
-# the same constants as vfi_jax.qp (imported there from here would be circular: qp imports us)
-_STEP_FRACTION = 0.99
-_THETA_COLD = 1.0
-_THETA_WARM = 0.1
-_FIRST_SHIFT_EPS = 10.0
-_MAX_SHIFT_SQRT_EPS = 1.0
-
 NUM_WARPS = 2  # warps per program (Triton): measured on an H100, docs/qp.md ("The fused kernel")
-
-# Status values of vfi_jax.qp.Status (ints here: the kernel works on int32 scalars)
-_SOLVED, _MAX_ITER, _PRIMAL_INFEASIBLE, _DUAL_INFEASIBLE, _NUMERICAL_ERROR = 0, 1, 2, 3, 5
 
 
 def _pow2(k: int, least: int = 1) -> int:
@@ -114,6 +104,11 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
             xq_ref, xs_ref, y_ref, zr_ref, zv_ref, zs_ref, info_ref, *, n, tol, max_iter, warm):
     """One problem (one program): refs hold its padded data (see ``solve``); writes the
     final iterate, its signed row multipliers per group and [iterations, status]."""
+    from vfi_jax import qp  # its constants and statuses (qp imports this module)
+
+    S = qp.Status
+    SOLVED, MAX_ITER, P_INF, D_INF, NUM_ERR = (int(v) for v in (S.SOLVED, S.MAX_ITER, S.PRIMAL_INFEASIBLE,
+                                                             S.DUAL_INFEASIBLE, S.NUMERICAL_ERROR))
     # loaded once and held for every iteration: loading W, H and A at each use instead (to
     # free registers) measured 3.5× slower (docs/qp.md, "The fused kernel")
     H, q, W, soft, p_s = H_ref[...], q_ref[...], W_ref[...], soft_ref[...], ps_ref[...]
@@ -125,7 +120,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
     zero = jnp.zeros((), dtype)
     eps = float(jnp.finfo(dtype).eps)
     reg, delta = eps**0.75, eps**0.625
-    max_shift = _MAX_SHIFT_SQRT_EPS * eps**0.5 if dtype == jnp.float64 else 0.0
+    max_shift = qp._MAX_SHIFT_SQRT_EPS * eps**0.5 if dtype == jnp.float64 else 0.0
     tol_inf = min(1e3 * tol, 1e-3)
     inf = jnp.inf
     up = tuple(h < inf for h in hi)
@@ -201,8 +196,8 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
             rise = jnp.maximum(rise, jnp.maximum(jnp.max(jnp.where(u, v, -inf)), jnp.max(jnp.where(d, -v, -inf))))
         d_inf = (~d_ok & (_norm(Pq, Ps) <= tol_inf * x_norm) & (_norm(Ax) <= tol_inf * x_norm)
                  & (rise <= tol_inf * x_norm) & (jnp.sum(q * xq) < -tol_inf * x_norm))
-        status = jnp.where(converged, _SOLVED, jnp.where(p_inf, _PRIMAL_INFEASIBLE,
-                                                         jnp.where(d_inf, _DUAL_INFEASIBLE, _MAX_ITER)))
+        status = jnp.where(converged, SOLVED, jnp.where(p_inf, P_INF,
+                                                         jnp.where(d_inf, D_INF, MAX_ITER)))
         return r_dq, r_ds, r_e, r_u, r_l, gap, status.astype(jnp.int32)
 
     def newton(st, res, solve, rc_u, rc_l):
@@ -242,12 +237,12 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
     # start (qp._IPM.start)
     if warm:
         xq, xs = x0q_ref[...], x0s_ref[...]
-        theta = _THETA_WARM
+        theta = qp._THETA_WARM
     else:
         solve = factor(gmap(lambda u, d: u.astype(dtype) + d.astype(dtype), up, dn), zero)
         zeros = gmap(jnp.zeros_like, lo)
         xq, xs, _, _ = solve(-q, jnp.zeros_like(p_s), zeros, b)
-        theta = _THETA_COLD
+        theta = qp._THETA_COLD
     gx = g(xq, xs)
     tu = gmap(lambda u, h, v: jnp.where(u, jnp.maximum(h - v, theta), 1), up, hi0, gx)
     tl = gmap(lambda d, lw, v: jnp.where(d, jnp.maximum(v - lw, theta), 1), dn, lo0, gx)
@@ -259,7 +254,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
     carry0 = (st0, status0, jnp.zeros((), jnp.int32), zero, st0, jnp.zeros((), jnp.int32))
 
     def active(carry):
-        return (carry[1] == _MAX_ITER) & (carry[2] < max_iter)
+        return (carry[1] == MAX_ITER) & (carry[2] < max_iter)
 
     def step(carry):
         st, status, it, shift, saved, failed = carry
@@ -277,7 +272,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
         rc_u = gmap(lambda u, t, z, dt, dz: jnp.where(u, -t * z + sigma * mu - dt * dz, 0), up, tu, zu, dtu, dzu)
         rc_l = gmap(lambda d, t, z, dt, dz: jnp.where(d, -t * z + sigma * mu - dt * dz, 0), dn, tl, zl, dtl, dzl)
         stp, a_max = newton(st, res, solve, rc_u, rc_l)
-        alpha = jnp.minimum(1.0, _STEP_FRACTION * a_max)
+        alpha = jnp.minimum(1.0, qp._STEP_FRACTION * a_max)
         new = add(st, stp, alpha)
         new_res = residuals(new)
         total = sum(jnp.sum(v) for v in jax.tree_util.tree_leaves(new)) + jnp.sum(new_res[0]) + jnp.sum(new_res[1])
@@ -285,20 +280,20 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
         keep = ~finite & (failed == 0)
         saved = select(keep, st, saved)
         failed = jnp.where(keep, 1, failed)
-        first = _FIRST_SHIFT_EPS * eps
+        first = qp._FIRST_SHIFT_EPS * eps
         new_shift = jnp.where(finite, jnp.where(shift > first, shift / 100.0, 0.0),
                               jnp.maximum(100.0 * shift, first))
-        status = jnp.where(finite, new_res[-1], jnp.where(new_shift > max_shift, _NUMERICAL_ERROR, status))
+        status = jnp.where(finite, new_res[-1], jnp.where(new_shift > max_shift, NUM_ERR, status))
         return select(finite, new, st), status.astype(jnp.int32), it + 1, new_shift.astype(dtype), saved, failed
 
     st, status, it, _, saved, failed = jax.lax.while_loop(active, step, carry0)
     # finish (qp._IPM.finish)
-    revert = (failed > 0) & ((status == _MAX_ITER) | (status == _NUMERICAL_ERROR))
+    revert = (failed > 0) & ((status == MAX_ITER) | (status == NUM_ERR))
     xq, xs, y, zu, zl, _, _ = select(revert, saved, st)
     out = (xq, xs, y) + gmap(lambda a, c: a - c, zu, zl)
     total = sum(jnp.sum(v) for v in out) + sum(jnp.sum(v) for v in zu + zl)
     finite = _finite(total)
-    status = jnp.where(finite & ~revert, status, _NUMERICAL_ERROR)
+    status = jnp.where(finite & ~revert, status, NUM_ERR)
     for ref, v in zip((xq_ref, xs_ref, y_ref, zr_ref, zv_ref, zs_ref), out):
         ref[...] = jnp.where(finite, v, 0)
     slot = jax.lax.broadcasted_iota(jnp.int32, info_ref.shape, 0)
