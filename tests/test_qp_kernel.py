@@ -100,8 +100,9 @@ def test_warm_start_single_solves_and_the_cap(family):
 @pytest.mark.slow  # 22 s on the 2-core VM
 def test_float32_to_stated_tolerance(family):
     """float32: every SOLVED lane feasible to 2e-4; the objective within 2e-3 of the optimum
-    on all but 2 % of them. (Seed 21: one lane, optimum 2.8e-9 against a cost of 1.1e-4 at
-    q̇ = 0, stops SOLVED 26 % above it, where the XLA path ends NUMERICAL_ERROR; docs/qp.md.)"""
+    on all but 2 % of them. (Of 200 problems drawn with seed 21, one — optimum 2.8e-9
+    against a cost of 1.1e-4 at q̇ = 0 — stops SOLVED 26 % above it, where the XLA path ends
+    NUMERICAL_ERROR; docs/qp.md. These 96 have none.)"""
     p, refs, _, _ = family
     r = qp.solve_posture_qp(**jnp_args(p, jnp.float32), backend="pallas")
     assert r.qd.dtype == jnp.float32
