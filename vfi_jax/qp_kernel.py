@@ -110,7 +110,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
     SOLVED, MAX_ITER, P_INF, D_INF, NUM_ERR = (int(v) for v in (S.SOLVED, S.MAX_ITER, S.PRIMAL_INFEASIBLE,
                                                              S.DUAL_INFEASIBLE, S.NUMERICAL_ERROR))
     # loaded once and held for every iteration: loading W, H and A at each use instead (to
-    # free registers) measured 3.5× slower (docs/qp.md, "The fused kernel")
+    # free registers) measured 4–7× slower relative to the XLA path (docs/qp.md, "The fused kernel")
     H, q, W, soft, p_s = H_ref[...], q_ref[...], W_ref[...], soft_ref[...], ps_ref[...]
     A, b = A_ref[...], b_ref[...]
     lo = (lor_ref[...], lov_ref[...], los_ref[...])
@@ -250,7 +250,10 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
     zl = gmap(lambda d, t: jnp.where(d, theta**2 / t, 0), dn, tl)
     st0 = (xq, xs, jnp.zeros_like(b), zu, zl, tu, tl)
     status0 = residuals(st0)[-1]
-    # carry: (state, status, it, shift, saved state, saved flag); residuals are recomputed
+    # carry: (state, status, it, shift, saved state, saved flag). The residuals are not
+    # carried but recomputed at the top of each step (qp._IPM carries them): fewer values
+    # held across iterations for one more residual evaluation per step — not measured
+    # against carrying them
     carry0 = (st0, status0, jnp.zeros((), jnp.int32), zero, st0, jnp.zeros((), jnp.int32))
 
     def active(carry):
