@@ -43,8 +43,7 @@ def family():
     return p, refs, *(jax.tree_util.tree_map(np.asarray, r) for r in (fused, xla))
 
 
-def test_kernel_matches_the_reference_solvers(family):
-    p, refs, r, _ = family
+def check_against_references(p, refs, r):
     lanes = range(2, K)
     assert np.all(r.status[2:] == Status.SOLVED)
     viol = np.array([posture_violation(take(p, i), r.qd[i], r.s[i]) for i in lanes])
@@ -56,15 +55,44 @@ def test_kernel_matches_the_reference_solvers(family):
     assert np.all(r.primal_residual[2:] <= VIOL)
 
 
-def test_kernel_takes_the_xla_paths_steps(family):
+def check_same_steps(r, ref):
     """The same method: the same status everywhere and the same iterations on all but
     round-off's share of lanes (a lane whose last step lands on the tolerance)."""
-    _, _, r, ref = family
     np.testing.assert_array_equal(r.status, ref.status)
     assert np.mean(r.iterations == ref.iterations) >= 0.99
     assert np.max(np.abs(r.iterations - ref.iterations)) <= 1
     solved = ref.status == Status.SOLVED  # (an infeasible lane's last iterate is no optimum)
     np.testing.assert_allclose(r.objective[solved], ref.objective[solved], rtol=1e-8)
+
+
+def test_kernel_matches_the_reference_solvers(family):
+    p, refs, r, _ = family
+    check_against_references(p, refs, r)
+
+
+def test_kernel_takes_the_xla_paths_steps(family):
+    _, _, r, ref = family
+    check_same_steps(r, ref)
+
+
+@pytest.fixture
+def inverse_solves(monkeypatch):
+    """The kernel with SOLVES = "inverse"; read at trace time, so every cached trace goes."""
+    monkeypatch.setattr(qp_kernel, "SOLVES", "inverse")
+    jax.clear_caches()
+    yield
+    monkeypatch.undo()
+    jax.clear_caches()
+
+
+def test_solves_by_the_inverse_factor_take_the_same_steps(family, inverse_solves):
+    """SOLVES = "inverse" (X = L⁻¹ from the factor's loop, K⁻¹r = XᵀXr): the reference
+    optima, and the XLA path's statuses and iterations, as the substitutions give them."""
+    p, refs, _, ref = family
+    r = jax.tree_util.tree_map(np.asarray, qp.solve_posture_qp(**jnp_args(p), backend="pallas"))
+    check_against_references(p, refs, r)
+    check_same_steps(r, ref)
+    assert int(r.status[0]) == Status.PRIMAL_INFEASIBLE and int(r.status[1]) == Status.NON_FINITE_INPUT
 
 
 def test_statuses_of_the_kernel(family):
@@ -119,9 +147,11 @@ def test_float32_to_stated_tolerance(family):
     assert np.mean(np.array(gaps) <= F32_GAP) >= 0.98
 
 
-def test_kernel_lowers_to_triton(monkeypatch):
-    """The program a GPU would compile: lowered for CUDA here (no GPU needed), every
-    operation of the kernel must have a Triton lowering."""
+@pytest.mark.parametrize("solves", qp_kernel.SOLVE_FORMS)
+def test_kernel_lowers_to_triton(monkeypatch, solves):
+    """The program a GPU would compile, in each solve form: lowered for CUDA here (no GPU
+    needed), every operation of the kernel must have a Triton lowering."""
+    monkeypatch.setattr(qp_kernel, "SOLVES", solves)
     solve = qp_kernel.solve
     monkeypatch.setattr(qp_kernel, "solve", lambda *a, **kw: solve(*a, **kw, interpret=False))
     args = jnp_args(random_posture_qps(np.random.default_rng(23), 4))
@@ -139,3 +169,9 @@ def test_pallas_backend_is_for_the_posture_qp_only():
     p = jnp_args(take(random_posture_qps(np.random.default_rng(24), 1), 0))
     with pytest.raises(ValueError, match="restart"):
         qp.solve_posture_qp(**p, backend="pallas", restart=True)
+
+
+def test_unknown_solve_form_is_refused(monkeypatch):
+    monkeypatch.setattr(qp_kernel, "SOLVES", "cramer")
+    with pytest.raises(ValueError, match="SOLVES = 'cramer'"):
+        qp_kernel.solve(None, None, None, None, None, None, None, 1e-9, 5, 0.0)
