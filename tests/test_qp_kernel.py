@@ -76,18 +76,20 @@ def test_kernel_takes_the_xla_paths_steps(family):
 
 
 @pytest.fixture
-def inverse_solves(monkeypatch):
-    """The kernel with SOLVES = "inverse"; read at trace time, so every cached trace goes."""
-    monkeypatch.setattr(qp_kernel, "SOLVES", "inverse")
+def fresh_traces(monkeypatch):
+    """The kernel reads its settings (SOLVES, interpret) when a call is traced, and
+    ``solve_posture_qp`` keeps its traces: a test that changes them starts and ends
+    without any."""
     jax.clear_caches()
-    yield
+    yield monkeypatch
     monkeypatch.undo()
     jax.clear_caches()
 
 
-def test_solves_by_the_inverse_factor_take_the_same_steps(family, inverse_solves):
+def test_solves_by_the_inverse_factor_take_the_same_steps(family, fresh_traces):
     """SOLVES = "inverse" (X = L⁻¹ from the factor's loop, K⁻¹r = XᵀXr): the reference
     optima, and the XLA path's statuses and iterations, as the substitutions give them."""
+    fresh_traces.setattr(qp_kernel, "SOLVES", "inverse")
     p, refs, _, ref = family
     r = jax.tree_util.tree_map(np.asarray, qp.solve_posture_qp(**jnp_args(p), backend="pallas"))
     check_against_references(p, refs, r)
@@ -148,12 +150,12 @@ def test_float32_to_stated_tolerance(family):
 
 
 @pytest.mark.parametrize("solves", qp_kernel.SOLVE_FORMS)
-def test_kernel_lowers_to_triton(monkeypatch, solves):
+def test_kernel_lowers_to_triton(fresh_traces, solves):
     """The program a GPU would compile, in each solve form: lowered for CUDA here (no GPU
     needed), every operation of the kernel must have a Triton lowering."""
-    monkeypatch.setattr(qp_kernel, "SOLVES", solves)
+    fresh_traces.setattr(qp_kernel, "SOLVES", solves)
     solve = qp_kernel.solve
-    monkeypatch.setattr(qp_kernel, "solve", lambda *a, **kw: solve(*a, **kw, interpret=False))
+    fresh_traces.setattr(qp_kernel, "solve", lambda *a, **kw: solve(*a, **kw, interpret=False))
     args = jnp_args(random_posture_qps(np.random.default_rng(23), 4))
     fn = jax.jit(lambda a: qp.solve_posture_qp(**a, backend="pallas", chunk=None, devices=1))
     text = fn.trace(args).lower(lowering_platforms=("cuda",)).as_text()
