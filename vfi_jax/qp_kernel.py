@@ -66,23 +66,33 @@ def _iotas(N):
     return ri, ci, jax.lax.broadcasted_iota(jnp.int32, (N,), 0)
 
 
-def _cholesky(K, n):
-    """Lower Cholesky factor of the leading n × n block of an SPD (N, N) tile (zero
-    elsewhere), right-looking, one column per step (masked reductions: a tile has no
-    dynamic indexing). A K that is not numerically positive definite gives NaN entries."""
+def _factor(K, n, inverse):
+    """The lower Cholesky factor L of the leading n × n block of an SPD (N, N) tile (zero
+    elsewhere), or with ``inverse`` X = L⁻¹, so that K⁻¹ = XᵀX. Right-looking, one column
+    per step (masked reductions: a tile has no dynamic indexing). For X, step j eliminates
+    the new column j of L from L X = I (Gauss–Jordan on [L | I], in which row j of X is
+    final once column j is known): one more reduction per step. A K that is not
+    numerically positive definite gives NaN entries."""
     ri, ci, vi = _iotas(K.shape[0])
 
     def column(j, carry):
-        A, L = carry
+        A, F = carry
         c = jnp.sum(jnp.where(ci == j, A, 0), axis=1)  # A[:, j]
-        l = jnp.where(vi >= j, c / jnp.sqrt(jnp.sum(jnp.where(vi == j, c, 0))), 0)
-        return A - l[:, None] * l[None, :], jnp.where(ci == j, l[:, None], L)
+        piv = jnp.sqrt(jnp.sum(jnp.where(vi == j, c, 0)))
+        l = jnp.where(vi >= j, c / piv, 0)  # L[:, j]
+        if inverse:
+            xj = jnp.sum(jnp.where(ri == j, F, 0), axis=0) / piv  # row j of L⁻¹
+            F = jnp.where(ri == j, xj[None, :], F - jnp.where(vi > j, l, 0)[:, None] * xj[None, :])
+        else:
+            F = jnp.where(ci == j, l[:, None], F)
+        return A - l[:, None] * l[None, :], F
 
-    return jax.lax.fori_loop(0, n, column, (K, jnp.zeros_like(K)))[1]
+    F0 = jnp.where((ri == ci) & (ri < n), jnp.ones_like(K), 0) if inverse else jnp.zeros_like(K)
+    return jax.lax.fori_loop(0, n, column, (K, F0))[1]
 
 
 def _cho_solve(L, r, n):
-    """K⁻¹ r from K's factor L (``_cholesky``) by forward and back substitution (backward
+    """K⁻¹ r from K's factor L (``_factor``) by forward and back substitution (backward
     stable, which the ill-conditioned Newton systems of the last iterations need: with an
     explicit K⁻¹ from Gauss–Jordan, 38 of 64 benchmark problems ended NUMERICAL_ERROR, their
     dual residual stuck near 1e-9)."""
@@ -105,29 +115,8 @@ def _cho_solve(L, r, n):
     return jax.lax.fori_loop(0, n, backward, (y, jnp.zeros_like(y)))[1]
 
 
-def _inverse_factor(K, n):
-    """X = L⁻¹ for the lower Cholesky factor L of the leading n × n block of an SPD (N, N)
-    tile (zero elsewhere), so that K⁻¹ = XᵀX. ``_cholesky``'s loop with one more reduction
-    per step: step j forms column j of L, updates the trailing block, and eliminates the
-    column from L X = I (Gauss–Jordan on [L | I], in which row j of X is final once column
-    j is known). A K that is not numerically positive definite gives NaN entries."""
-    ri, ci, vi = _iotas(K.shape[0])
-
-    def column(j, carry):
-        A, X = carry
-        c = jnp.sum(jnp.where(ci == j, A, 0), axis=1)  # A[:, j]
-        piv = jnp.sqrt(jnp.sum(jnp.where(vi == j, c, 0)))
-        l = jnp.where(vi >= j, c / piv, 0)  # L[:, j]
-        xj = jnp.sum(jnp.where(ri == j, X, 0), axis=0) / piv  # row j of L⁻¹
-        X = jnp.where(ri == j, xj[None, :], X - jnp.where(vi > j, l, 0)[:, None] * xj[None, :])
-        return A - l[:, None] * l[None, :], X
-
-    X0 = jnp.where((ri == ci) & (ri < n), jnp.ones_like(K), 0)
-    return jax.lax.fori_loop(0, n, column, (K, X0))[1]
-
-
 def _inverse_solve(X, r):
-    """K⁻¹ r = Xᵀ (X r) from X = L⁻¹ (``_inverse_factor``): two tile products instead of 2n
+    """K⁻¹ r = Xᵀ (X r) from X = L⁻¹ (``_factor`` with ``inverse``): two tile products instead of 2n
     substitution steps. Unlike an explicit K⁻¹ by Gauss–Jordan on K (38 of 64 benchmark
     problems NUMERICAL_ERROR), it takes the XLA path's steps (tests/test_qp_kernel.py)."""
     return jnp.sum(X * jnp.sum(X * r[None, :], axis=1)[:, None], axis=0)
@@ -185,12 +174,11 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
         eye = jax.lax.broadcasted_iota(jnp.int32, (N, N), 0) == jax.lax.broadcasted_iota(jnp.int32, (N, N), 1)
         K = K + jnp.where(eye, (d_q + reg)[None, :], 0)
         K = K + jnp.where(eye, shift * K, 0)
+        F = _factor(K, n, inverse=solves == "inverse")
         if solves == "inverse":
-            X = _inverse_factor(K, n)
-            k_solve = lambda r: _inverse_solve(X, r)  # noqa: E731
+            k_solve = lambda r: _inverse_solve(F, r)  # noqa: E731
         else:
-            L = _cholesky(K, n)
-            k_solve = lambda r: _cho_solve(L, r, n)  # noqa: E731
+            k_solve = lambda r: _cho_solve(F, r, n)  # noqa: E731
         couple = soft * d_c / sigma
 
         def solve(r1q, r1s, w, r2):
