@@ -40,7 +40,9 @@ def results():
 
 
 def _take(res, i):
-    return jax.tree.map(lambda a: a[i], res)
+    """Lane i of a batched result, on the host: a lane of the device-split batch lives on
+    one of the devices, and a jitted function compiles once for each device of its inputs."""
+    return jax.tree.map(lambda a: np.asarray(a[i]), res)
 
 
 _FK = jax.jit(jax.vmap(forward_kinematics, in_axes=(None, 0)))
