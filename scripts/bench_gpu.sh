@@ -35,7 +35,7 @@ failed=0
 for part in "${parts[@]}"; do
     case $part in
         linalg) cmd=(scripts/bench_qp_linalg.py --sizes 8192 65536 --out "$out/qp_linalg_gpu.json") ;;
-        qp) cmd=(scripts/bench_qp.py --gpu --only ours --backend ipm pallas --pallas-solves substitution inverse --sizes 1 1024 8192 65536 --dtypes float64 float32
+        qp) cmd=(scripts/bench_qp.py --gpu --only ours --backend ipm pallas --sizes 1 1024 8192 65536 --dtypes float64 float32
                  --compact on off --no-warm --chunk none --ref-file benchmarks/qp_reference.json
                  --out "$out/qp_gpu.json") ;;
         posture) cmd=(scripts/bench_posture.py --sizes 8 256 2048 --repeats 2 --compact on off

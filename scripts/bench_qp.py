@@ -91,13 +91,12 @@ def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", w
     viol, gap = accuracy({k: v[:B] for k, v in probs.items()}, qd, s, f_ref)
     its = np.asarray(r.iterations)
     n_dev = dev.count(devices)
-    kind = f", fused Pallas kernel, {qp_kernel.NUM_WARPS} warps, {qp_kernel.SOLVES}" if backend == "pallas" else (
+    kind = f", fused Pallas kernel, {qp_kernel.NUM_WARPS} warps" if backend == "pallas" else (
         f"{'' if linalg == 'auto' else ', ' + linalg}{'' if compact else ', no compaction'}")
     name = (f"ours (chunk {chunk}{kind}"
             f"{', restart' if restart else ''}, {n_dev} device{'s' * (n_dev > 1)})")
     pallas = backend == "pallas"
     row = dict(solver=name, backend=backend, pallas_warps=qp_kernel.NUM_WARPS if pallas else None,
-               pallas_solves=qp_kernel.SOLVES if pallas else None,
                restart=restart, devices=n_dev, dtype=jnp.dtype(dtype).name, B=B,
                compile_s=first - best,
                qps=B / best, viol=viol, gap=gap, it_med=float(np.median(its)),
@@ -224,8 +223,6 @@ def main():
                          "fused Pallas kernel per problem (GPU; interpret mode on a CPU)")
     ap.add_argument("--pallas-warps", type=int, nargs="+", default=[qp_kernel.NUM_WARPS],
                     help="warps per program of the fused kernel, one row each (GPU)")
-    ap.add_argument("--pallas-solves", nargs="+", default=[qp_kernel.SOLVES], choices=qp_kernel.SOLVE_FORMS,
-                    help="the fused kernel's Newton solves: by substitution or by L^-1, one row each")
     ap.add_argument("--compact", nargs="+", default=["on"], choices=("on", "off"),
                     help="compaction of unfinished lanes (solve_qp's compact) to compare")
     ap.add_argument("--restart", nargs="+", default=["off"], choices=("on", "off"),
@@ -260,15 +257,15 @@ def main():
     for B in sizes:
         if "ours" in run:
             for dt in a.dtypes:
-                variants = [("ipm", None, None)] * ("ipm" in a.backend)
-                variants += [("pallas", w, f) for w in a.pallas_warps for f in a.pallas_solves] * ("pallas" in a.backend)
+                variants = [("ipm", None)] * ("ipm" in a.backend)
+                variants += [("pallas", w) for w in a.pallas_warps] * ("pallas" in a.backend)
                 settings = itertools.product(variants, a.chunk, a.linalg, a.compact, a.restart, a.devices)
-                for (be, warps, solves), ch, la, co, re, nd in settings:
+                for (be, warps), ch, la, co, re, nd in settings:
                     if be == "pallas" and (la != "auto" or co == "off" or re == "on"):
                         continue  # linalg, compaction and restart are the XLA path's options
-                    if be == "pallas" and (warps, solves) != (qp_kernel.NUM_WARPS, qp_kernel.SOLVES):
-                        qp_kernel.NUM_WARPS, qp_kernel.SOLVES = warps, solves
-                        jax.clear_caches()  # the kernel reads both when a call is traced
+                    if be == "pallas" and warps != qp_kernel.NUM_WARPS:
+                        qp_kernel.NUM_WARPS = warps
+                        jax.clear_caches()  # the kernel reads it when a call is traced
                     ch = None if ch == "none" else ch if ch == "auto" else int(ch)
                     rows.append(bench_ours(probs, B, jnp.dtype(dt), a.reps, f_ref, warm_probs, ch, la,
                                            warm=not a.no_warm, compact=co == "on", restart=re == "on",

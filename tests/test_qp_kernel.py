@@ -77,24 +77,13 @@ def test_kernel_takes_the_xla_paths_steps(family):
 
 @pytest.fixture
 def fresh_traces(monkeypatch):
-    """The kernel reads its settings (SOLVES, interpret) when a call is traced, and
+    """The kernel reads its settings (interpret) when a call is traced, and
     ``solve_posture_qp`` keeps its traces: a test that changes them starts and ends
     without any."""
     jax.clear_caches()
     yield monkeypatch
     monkeypatch.undo()
     jax.clear_caches()
-
-
-def test_solves_by_the_inverse_factor_take_the_same_steps(family, fresh_traces):
-    """SOLVES = "inverse" (X = L⁻¹ from the factor's loop, K⁻¹r = XᵀXr): the reference
-    optima, and the XLA path's statuses and iterations, as the substitutions give them."""
-    fresh_traces.setattr(qp_kernel, "SOLVES", "inverse")
-    p, refs, _, ref = family
-    r = jax.tree_util.tree_map(np.asarray, qp.solve_posture_qp(**jnp_args(p), backend="pallas"))
-    check_against_references(p, refs, r)
-    check_same_steps(r, ref)
-    assert int(r.status[0]) == Status.PRIMAL_INFEASIBLE and int(r.status[1]) == Status.NON_FINITE_INPUT
 
 
 def test_statuses_of_the_kernel(family):
@@ -149,11 +138,9 @@ def test_float32_to_stated_tolerance(family):
     assert np.mean(np.array(gaps) <= F32_GAP) >= 0.98
 
 
-@pytest.mark.parametrize("solves", qp_kernel.SOLVE_FORMS)
-def test_kernel_lowers_to_triton(fresh_traces, solves):
-    """The program a GPU would compile, in each solve form: lowered for CUDA here (no GPU
-    needed), every operation of the kernel must have a Triton lowering."""
-    fresh_traces.setattr(qp_kernel, "SOLVES", solves)
+def test_kernel_lowers_to_triton(fresh_traces):
+    """The program a GPU would compile: lowered for CUDA here (no GPU needed), every
+    operation of the kernel must have a Triton lowering."""
     solve = qp_kernel.solve
     fresh_traces.setattr(qp_kernel, "solve", lambda *a, **kw: solve(*a, **kw, interpret=False))
     args = jnp_args(random_posture_qps(np.random.default_rng(23), 4))
@@ -171,9 +158,3 @@ def test_pallas_backend_is_for_the_posture_qp_only():
     p = jnp_args(take(random_posture_qps(np.random.default_rng(24), 1), 0))
     with pytest.raises(ValueError, match="restart"):
         qp.solve_posture_qp(**p, backend="pallas", restart=True)
-
-
-def test_unknown_solve_form_is_refused(monkeypatch):
-    monkeypatch.setattr(qp_kernel, "SOLVES", "cramer")
-    with pytest.raises(ValueError, match="SOLVES = 'cramer'"):
-        qp_kernel.solve(None, None, None, None, None, None, None, 1e-9, 5, 0.0)
