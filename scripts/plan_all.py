@@ -28,7 +28,7 @@ import numpy as np
 from vfi_jax import machine as vm
 from vfi_jax import planner
 from vfi_jax.io import save_plan
-from vfi_jax.scenario import builtin_scenarios, load_scenario
+from vfi_jax.scenario import SEARCH_TARGETS, builtin_scenarios, load_scenario
 
 
 def _summary(rows):
@@ -60,6 +60,9 @@ def main():
     ap.add_argument("--batch-size", type=int, default=None, help="posture calls per compiled expand (default: the scenario's)")
     ap.add_argument("--deepening", type=int, default=None,
                     help="layers searched beyond the horizon where it finds no progress (default: the scenario's)")
+    ap.add_argument("--target", choices=SEARCH_TARGETS, default=None,
+                    help="search.target, the node a branch is scored by: its horizon leaf or its best node "
+                         "in the tree (default: the scenario's)")
     ap.add_argument("--balance-weight", type=float, default=None,
                     help="search.balance_weight (default: the scenario's)")
     ap.add_argument("--plans-dir", default=None, help="save each plan under DIR/<scenario>-h<k>-s<seed>/")
@@ -85,12 +88,14 @@ def main():
                     extra["max_posture_calls"] = a.max_calls
                 if a.deepening is not None:
                     extra["deepening"] = a.deepening
+                if a.target is not None:
+                    extra["target"] = a.target
                 if a.balance_weight is not None:
                     extra["balance_weight"] = a.balance_weight
                 p = planner.plan(sc, seed=seed, horizon=k, **extra)
                 m = p.meta
                 row = {key: m[key] for key in ("scenario", "seed", "horizon", "status", "reached_goal", "n_steps",
-                                              "deepening", "balance_weight", "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
+                                              "deepening", "target", "balance_weight", "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
                                               "compile_time_s", "n_posture_calls", "n_qp_solves", "final_goal_error")}
                 row.update({key: m["search"][key] for key in ("timeout_s", "max_posture_calls")})
                 rows.append(row)

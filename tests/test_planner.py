@@ -224,6 +224,15 @@ def test_deepening_is_cut_to_four_layers_in_all(flat):
         assert p.meta["deepening"] == cut and p.meta["search"]["deepening"] == cut, (horizon, asked, p.meta["deepening"])
 
 
+def test_search_target_is_recorded_and_an_unknown_one_refused(flat):
+    """search.target reaches the search and plan.json; an unknown one fails before any
+    posture call."""
+    p = plan(flat[0], seed=0, horizon=2, target="tree", max_posture_calls=1)
+    assert p.meta["status"] == "CALL_LIMIT" and p.meta["target"] == p.meta["search"]["target"] == "tree"
+    with pytest.raises(ValueError, match="target: expected one of"):
+        plan(flat[0], seed=0, target="leaf")
+
+
 def test_balance_term_is_the_weighted_distance_of_the_com_outside_the_other_feets_support():
     """Φ's balance term against an LP oracle that shares no code with vfi_jax.support
     (``sim.validate.balance_margin``: signed L1 distance, 16-edge pyramids): zero with the

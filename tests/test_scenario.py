@@ -136,6 +136,7 @@ def _flat():
         (lambda d: d["search"].update(max_posture_calls=0), "search.max_posture_calls", "integer ≥ 1"),
         (lambda d: d["search"].update(deepening=-1), "search.deepening", "integer ≥ 0"),
         (lambda d: d["search"].update(balance_weight=-1.0), "search.balance_weight", "≥ 0"),
+        (lambda d: d["search"].update(target="leaf"), "search.target", "one of horizon, tree"),
         (lambda d: d.update(planner="nonexistent"), "planner", "unknown planner"),
         (lambda d: d.update(robot="nonexistent"), "robot", "unknown robot"),
         (lambda d: d["guide"].update(feet={"L9": [[0, 0, 0]]}), "guide.feet.L9", "unknown leg"),

@@ -11,7 +11,7 @@ from vfi_jax.planner import Move, Node, PlanStatus, remaining_length, search
 
 
 def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeout_s=float("inf"), root="r",
-         max_expansions=None, deepening=0):
+         max_expansions=None, deepening=0, target="horizon"):
     """graph: dict or callable key → child keys; potentials: dict or callable key → Φ."""
     calls = []
     children = graph if callable(graph) else (lambda k: graph.get(k, []))
@@ -24,7 +24,7 @@ def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeou
 
     budget = None if max_expansions is None else (lambda: sum(map(len, calls)) >= max_expansions)
     trace = search(Node(root, phi(root)), expand, lambda n: n.key == goal, horizon, 0.1, max_backups,
-                   max_steps, timeout_s, out_of_budget=budget, deepening=deepening)
+                   max_steps, timeout_s, out_of_budget=budget, deepening=deepening, target=target)
     path = [(a.key, b.key, kind) for a, b, kind in trace.moves]
     return trace, path, calls
 
@@ -116,6 +116,54 @@ def test_deepening_looks_further_only_where_the_horizon_finds_no_progress():
     trace, path, calls = _run(graph, pot, "g", deepening=1)
     assert trace.status == PlanStatus.REACHED_GOAL and ("trap", "r", Move.BACKUP) in path
     assert calls == [["r"], ["trap"], ["detour"]]
+
+
+def _lure(k):
+    """An endless graph in which the horizon-2 leaf rule never reaches what it aims at:
+    from a stance X (Φ 5) the best leaf is X.a.p (Φ 4), two steps away, but from X.a the
+    horizon sees only X.a.p's child (Φ 6) and the fresh stance X.a.b's child (Φ 5), so it
+    turns to X.a.b, a stance like X. X.a.p leads on to the goal through X.a.p.w."""
+    if k.endswith(".p"):
+        return [k + ".w"]
+    if k.endswith(".w"):
+        return ["g"]
+    if k.endswith(".a"):
+        return [k + ".p", k + ".b"]
+    return [k + ".a"]  # "r" and every ".b": a stance like the start
+
+
+def _lure_phi(k):
+    return 0.0 if k == "g" else {"p": 4.0, "w": 6.0}.get(k.rsplit(".", 1)[-1], 5.0)
+
+
+def test_tree_target_reaches_the_node_the_horizon_rule_keeps_aiming_at():
+    """The stall of gap_crossing at horizon 3 (docs/planner_results.md) in miniature: the
+    horizon rule executes the first step towards its best leaf, then re-plans and turns
+    away from it, step after step, Φ never below the start's; scored by the best node
+    anywhere in the tree (``target="tree"``), that node stays the aim until it is reached."""
+    trace, path, _ = _run(_lure, _lure_phi, "g", horizon=2, max_steps=12)
+    assert trace.status == PlanStatus.STEP_LIMIT
+    assert min(_lure_phi(b) for _, b, _ in path) == 5.0
+    assert path[:2] == [("r", "r.a", Move.PROGRESS), ("r.a", "r.a.b", Move.SIDESTEP)]
+    trace, path, _ = _run(_lure, _lure_phi, "g", horizon=2, max_steps=12, target="tree")
+    assert trace.status == PlanStatus.REACHED_GOAL
+    assert [b for _, b, _ in path] == ["r.a", "r.a.p", "r.a.p.w", "g"]
+    assert all(kind == Move.PROGRESS for _, _, kind in path)  # the goal in the tree counts as progress
+
+
+def test_tree_target_takes_the_shallowest_goal():
+    # the goal one step away; a non-goal node two steps away has the lower Φ
+    graph = {"r": ["g", "x"], "g": ["z"], "x": ["y"]}
+    pot = {"r": 3, "g": 1, "z": 2, "x": 2, "y": 0.5}
+    trace, path, _ = _run(graph, pot, "g", horizon=2)
+    assert path[0] == ("r", "x", Move.PROGRESS)  # the horizon rule aims at y
+    trace, path, _ = _run(graph, pot, "g", horizon=2, target="tree")
+    assert trace.status == PlanStatus.REACHED_GOAL and path == [("r", "g", Move.PROGRESS)]
+
+
+def test_unknown_target_is_refused():
+    with pytest.raises(ValueError, match="target: expected one of"):
+        _run({"r": ["g"]}, {"r": 1, "g": 0}, "g", target="leaf")
 
 
 def test_step_limit_and_timeout():

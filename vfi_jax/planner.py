@@ -119,17 +119,19 @@ def _frontier(node: Node, depth: int):
     return out
 
 
-def _leaves(node: Node, depth: int):
-    """(first-step child, leaf) pairs of the branches below ``node``: each branch ends at
-    the horizon or where expansion found no children."""
+def _leaves(node: Node, depth: int, anywhere: bool = False):
+    """(first-step child, node, its depth) triples of the branches below ``node``: each
+    branch's leaf — where it reaches the horizon ``depth`` or where expansion found no
+    children — or, with ``anywhere``, every node of the branch within ``depth``."""
     out = []
     for c in node.children or []:
         stack = [(c, 1)]
         while stack:
             n, d = stack.pop()
-            if d >= depth or not n.children:
-                out.append((c, n))
-            else:
+            leaf = d >= depth or not n.children
+            if leaf or anywhere:
+                out.append((c, n, d))
+            if not leaf:
                 stack.extend((k, d + 1) for k in n.children)
     return out
 
@@ -147,6 +149,7 @@ def search(
     out_of_budget: Callable[[], bool] | None = None,
     deepening: int = 0,
     clock: Callable[[], float] = time.perf_counter,
+    target: str = "horizon",
 ) -> SearchTrace:
     """RHCP with the backing-up rule of the module docstring.
 
@@ -155,10 +158,20 @@ def search(
     timeout, ends the search with ``CALL_LIMIT`` once it returns True. Where no branch to
     the horizon makes progress, the search looks one layer deeper, up to ``deepening``
     layers beyond ``horizon``, before it sidesteps or backs up. ``timeout_s`` is measured
-    on ``clock`` (s; the planner's excludes compile time). Returns the executed moves and
-    the final status.
+    on ``clock`` (s; the planner's excludes compile time). ``target`` (``scenario.SEARCH_TARGETS``) picks
+    the node a branch is scored by: ``"horizon"``, its leaf (the paper's rule), or
+    ``"tree"``, its best node at any depth, a goal node first (the shallowest). Returns the
+    executed moves and the final status.
     """
+    if target not in scm.SEARCH_TARGETS:
+        raise ValueError(f"target: expected one of {scm.SEARCH_TARGETS}, got {target!r}")
     t0 = clock()
+
+    def score(branch):  # (first-step child, scored node, its depth) → sort key
+        first, n, d = branch
+        if target == "tree" and is_goal(n):
+            return (0, d, 0.0, first.potential)
+        return (1, 0, n.potential, first.potential) if target == "tree" else (n.potential, first.potential)
 
     def late():
         return clock() - t0 > timeout_s
@@ -197,17 +210,18 @@ def search(
                 if late():  # the expander may have stopped the layer at the deadline
                     trace.status = PlanStatus.TIMEOUT
                     return trace
-            branches = [(c, leaf) for c, leaf in _leaves(node, depth) if c.key not in visited]
+            branches = [b for b in _leaves(node, depth, anywhere=target == "tree") if b[0].key not in visited]
             if not branches:
                 break  # nothing admissible: looking deeper cannot help
-            first, leaf = min(branches, key=lambda b: (b[1].potential, b[0].potential))
-            kind = Move.PROGRESS if leaf.potential <= node.potential - progress_tol else Move.SIDESTEP
+            first, best, _ = min(branches, key=score)
+            progress = best.potential <= node.potential - progress_tol or (target == "tree" and is_goal(best))
+            kind = Move.PROGRESS if progress else Move.SIDESTEP
             if kind == Move.PROGRESS:
                 break
         if branches:
-            target = first
+            nxt = first
         elif len(path) > 1:
-            kind, target = Move.BACKUP, path[-2]
+            kind, nxt = Move.BACKUP, path[-2]
         else:
             trace.status = PlanStatus.DEAD_END
             return trace
@@ -215,14 +229,14 @@ def search(
         if non_progress > max_backups:
             trace.status = PlanStatus.NO_PROGRESS
             return trace
-        trace.moves.append((node, target, kind))
+        trace.moves.append((node, nxt, kind))
         if on_move is not None:
-            on_move(node, target, kind)
+            on_move(node, nxt, kind)
         if kind == Move.BACKUP:
             path.pop()
         else:
-            visited.add(target.key)
-            path.append(target)
+            visited.add(nxt.key)
+            path.append(nxt)
 
 
 # ---------------------------------------------------------------------------------
@@ -549,7 +563,7 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
 
     deadline = clock() + s.timeout_s
     trace = search(root, _posture_expander(sc, counters, deadline, clock), _is_goal(sc), s.horizon, s.progress_tol,
-                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget, s.deepening, clock)
+                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget, s.deepening, clock, s.target)
     wall = time.perf_counter() - t0
     return _assemble(sc, seed, root, trace, counters, wall)
 
@@ -582,7 +596,7 @@ def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
     nq = q.shape[1]
     meta = {
         "scenario": sc.name, "scenario_source": sc.source, "seed": seed, "horizon": sc.search.horizon,
-        "deepening": sc.search.deepening,
+        "deepening": sc.search.deepening, "target": sc.search.target,
         "balance_weight": sc.search.balance_weight,
         "status": trace.status.name, "reached_goal": trace.status == PlanStatus.REACHED_GOAL,
         "n_steps": len(trace.moves), "n_stance_changes": 2 * len(trace.moves),

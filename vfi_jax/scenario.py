@@ -60,6 +60,9 @@ _SURFACE = cfg.Record({
 _PLANE = cfg.Record({"normal": _V3, "point": _V3})
 _FACE = cfg.Record({"normal": _V3, "point": _V3, "activation": cfg.Field(cfg.List(_PLANE), ())})
 _BOX = cfg.Record({"lower": _V3, "upper": _V3})
+# the node an RHCP branch is scored by: its horizon leaf (the paper's rule) or its best node
+# at any depth, goal nodes first (planner.search; docs/planner.md)
+SEARCH_TARGETS = ("horizon", "tree")
 _SEARCH_FIELDS = {
     "horizon": cfg.Field(cfg.Int(min=1), 1),
     "max_steps": cfg.Field(cfg.Int(min=1), 80),
@@ -70,6 +73,7 @@ _SEARCH_FIELDS = {
     "torso_weight": cfg.Field(cfg.Float(min=0.0), 2.0),
     "max_backups": cfg.Field(cfg.Int(min=0), 8),
     "deepening": cfg.Field(cfg.Int(min=0), 0),
+    "target": cfg.Field(cfg.Str(choices=SEARCH_TARGETS), "horizon"),
     "balance_weight": cfg.Field(cfg.Float(min=0.0), 0.0),
     "batch_size": cfg.Field(cfg.Int(min=1), 8),
 }
@@ -118,6 +122,8 @@ class SearchSettings:
     torso's remaining path length in the potential. max_backups: backing-up moves allowed
     in a row before the plan fails. deepening: layers searched beyond the horizon where
     no branch to the horizon makes progress (0: none; never deeper than 4 layers in all).
+    target: the node a branch is scored by, ``"horizon"`` (its leaf, the paper's rule)
+    or ``"tree"`` (its lowest-Φ node at any depth; a goal node first, the shallowest).
     balance_weight: w_b of Φ's term w_b · (how far, m, the witness CoM lies outside the
     support of the stance's other feet than its slowest one; 0: off).
     batch_size: posture calls per compiled ``expand``.
@@ -132,6 +138,7 @@ class SearchSettings:
     torso_weight: float = 2.0
     max_backups: int = 8
     deepening: int = 0
+    target: str = "horizon"
     balance_weight: float = 0.0
     batch_size: int = 8
 
