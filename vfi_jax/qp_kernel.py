@@ -21,7 +21,7 @@ stopping and infeasibility tests, shifted retries of a non-finite step and the s
   reductions (a Triton tile has no dynamic indexing), n steps, and its systems are solved
   by forward and back substitution, 2n more dependent steps per solve. (Solving by
   X = L⁻¹ instead, two tile products per solve, took the same steps but ran 4.4× slower
-  on an H100: docs/qp.md, "The fused kernel".)
+  in float64 on an H100: docs/qp.md, "The fused kernel".)
 
 On a GPU the kernel is lowered by Pallas to Triton; on a CPU it runs in Pallas's interpret
 mode (slow: for tests). Chosen in ``qp.solve_posture_qp`` by ``backend="pallas"``;
