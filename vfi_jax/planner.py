@@ -167,11 +167,13 @@ def search(
         raise ValueError(f"target: expected one of {scm.SEARCH_TARGETS}, got {target!r}")
     t0 = clock()
 
-    def score(branch):  # (first-step child, scored node, its depth) → sort key
+    def score(branch):  # (first-step child, scored node, its depth) → sort key, lowest first
         first, n, d = branch
-        if target == "tree" and is_goal(n):
+        if target == "horizon":
+            return (n.potential, first.potential)
+        if is_goal(n):  # "tree": goal nodes before all others, the shallowest first
             return (0, d, 0.0, first.potential)
-        return (1, 0, n.potential, first.potential) if target == "tree" else (n.potential, first.potential)
+        return (1, 0, n.potential, first.potential)
 
     def late():
         return clock() - t0 > timeout_s
