@@ -137,9 +137,10 @@ def _lure_phi(k):
 
 
 def test_tree_target_reaches_the_node_the_horizon_rule_keeps_aiming_at():
-    """The stall of gap_crossing at horizon 3 (docs/planner_results.md) in miniature: the
-    horizon rule executes the first step towards its best leaf, then re-plans and turns
-    away from it, step after step, Φ never below the start's; scored by the best node
+    """A receding aim: the horizon rule executes the first step towards its best leaf,
+    then re-plans and turns away from it, step after step, Φ never below the start's
+    (supposed, wrongly, to be gap_crossing's stall at horizon 3: docs/planner_results.md,
+    "The search target"); scored by the best node
     anywhere in the tree (``target="tree"``), that node stays the aim until it is reached."""
     trace, path, _ = _run(_lure, _lure_phi, "g", horizon=2, max_steps=12)
     assert trace.status == PlanStatus.STEP_LIMIT
