@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
-from vfi_jax import cholesky, qp, qp_kernel
+from vfi_jax import cholesky, qp, qp_cuda, qp_kernel
 from vfi_jax import devices as dev
 from vfi_jax.qp_problems import (
     posture_cost,
@@ -92,11 +92,15 @@ def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", w
     its = np.asarray(r.iterations)
     n_dev = dev.count(devices)
     kind = f", fused Pallas kernel, {qp_kernel.NUM_WARPS} warps" if backend == "pallas" else (
+        f", CUDA kernel, a warp per problem, {qp_cuda.WARPS} per block"
+        f"{f', maxrregcount {qp_cuda.MAXRREG}' if qp_cuda.MAXRREG else ''}" if backend == "cuda" else
         f"{'' if linalg == 'auto' else ', ' + linalg}{'' if compact else ', no compaction'}")
     name = (f"ours (chunk {chunk}{kind}"
             f"{', restart' if restart else ''}, {n_dev} device{'s' * (n_dev > 1)})")
     pallas = backend == "pallas"
+    cuda = backend == "cuda"
     row = dict(solver=name, backend=backend, pallas_warps=qp_kernel.NUM_WARPS if pallas else None,
+               cuda_warps=qp_cuda.WARPS if cuda else None, cuda_maxrreg=qp_cuda.MAXRREG if cuda else None,
                restart=restart, devices=n_dev, dtype=jnp.dtype(dtype).name, B=B,
                compile_s=first - best,
                qps=B / best, viol=viol, gap=gap, it_med=float(np.median(its)),
@@ -218,11 +222,16 @@ def main():
                     help="chunk settings of our solver to compare (int, 'none' or 'auto')")
     ap.add_argument("--linalg", nargs="+", default=["auto"], choices=("auto",) + cholesky.METHODS,
                     help="Newton-matrix factorisations of our solver to compare")
-    ap.add_argument("--backend", nargs="+", default=["ipm"], choices=("ipm", "pallas"),
+    ap.add_argument("--backend", nargs="+", default=["ipm"], choices=("ipm", "pallas", "cuda"),
                     help="our solver's backends: the XLA interior point, or the same method as one "
-                         "fused Pallas kernel per problem (GPU; interpret mode on a CPU)")
+                         "fused Pallas kernel per problem (GPU; interpret mode on a CPU), or as one "
+                         "CUDA kernel with a warp per problem (GPU and nvcc; vfi_jax.qp_cuda)")
     ap.add_argument("--pallas-warps", type=int, nargs="+", default=[qp_kernel.NUM_WARPS],
                     help="warps per program of the fused kernel, one row each (GPU)")
+    ap.add_argument("--cuda-warps", type=int, default=qp_cuda.WARPS,
+                    help="warps (problems) per thread block of the CUDA kernel")
+    ap.add_argument("--cuda-maxrreg", type=int, default=qp_cuda.MAXRREG or 0,
+                    help="register cap of the CUDA kernel's build (nvcc -maxrregcount; 0: none)")
     ap.add_argument("--compact", nargs="+", default=["on"], choices=("on", "off"),
                     help="compaction of unfinished lanes (solve_qp's compact) to compare")
     ap.add_argument("--restart", nargs="+", default=["off"], choices=("on", "off"),
@@ -239,6 +248,7 @@ def main():
     a = ap.parse_args()
 
     sizes = a.sizes or ([1, 64, 1024, 8192] + ([65536] if a.gpu else []))
+    qp_cuda.WARPS, qp_cuda.MAXRREG = a.cuda_warps, a.cuda_maxrreg or None
     run = [b for b in (a.only or BASELINES) if b not in a.skip]
     caps = {k: int(v) for k, v in (c.split("=") for c in a.cap)}
     probs = random_posture_qps(np.random.default_rng(SEED), DRAW)
@@ -259,9 +269,10 @@ def main():
             for dt in a.dtypes:
                 variants = [("ipm", None)] * ("ipm" in a.backend)
                 variants += [("pallas", w) for w in a.pallas_warps] * ("pallas" in a.backend)
+                variants += [("cuda", None)] * ("cuda" in a.backend)
                 settings = itertools.product(variants, a.chunk, a.linalg, a.compact, a.restart, a.devices)
                 for (be, warps), ch, la, co, re, nd in settings:
-                    if be == "pallas" and (la != "auto" or co == "off" or re == "on"):
+                    if be in ("pallas", "cuda") and (la != "auto" or co == "off" or re == "on"):
                         continue  # linalg, compaction and restart are the XLA path's options
                     if be == "pallas" and warps != qp_kernel.NUM_WARPS:
                         qp_kernel.NUM_WARPS = warps

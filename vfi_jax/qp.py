@@ -55,7 +55,9 @@ violation ≤ 1e-4, gap ≤ 1e-3; 13–15 % of the benchmark family's float32 so
 NUMERICAL_ERROR, three seeds of 300).
 
 ``backend="pallas"`` (``solve_posture_qp`` only, without ``restart``) runs the same method
-as one fused Pallas kernel per problem (``vfi_jax.qp_kernel``). ``backend="jaxopt_osqp"``
+as one fused Pallas kernel per problem (``vfi_jax.qp_kernel``), ``backend="cuda"`` as one
+CUDA kernel with one warp per problem (``vfi_jax.qp_cuda``, built with nvcc on first use; GPU
+only). ``backend="jaxopt_osqp"``
 solves the same problems with jaxopt's ``BoxOSQP`` (ADMM, imported lazily), a selectable
 alternative and a benchmark baseline.
 """
@@ -74,7 +76,7 @@ import jax.numpy as jnp
 from vfi_jax import batching, cholesky, qp_kernel
 from vfi_jax.devices import spread
 
-Backend = Literal["ipm", "pallas", "jaxopt_osqp"]
+Backend = Literal["ipm", "pallas", "cuda", "jaxopt_osqp"]
 
 _STEP_FRACTION = 0.99  # fraction of the step to the boundary of t, z > 0
 _CPU_CHUNK = 16  # chunk="auto" on CPU
@@ -616,12 +618,20 @@ def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, tol, max_iter, backend
         x, y, zu, zl, it, status = qp_kernel.solve(
             kkt, q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter, jnp.where(run, obj0, 0)
         )
+    elif backend == "cuda":
+        if not isinstance(kkt, _Posture) or restart:
+            raise ValueError("backend 'cuda' solves solve_posture_qp's problems, without restart")
+        from vfi_jax import qp_cuda  # lazy: builds its library with nvcc on first use
+
+        x, y, zu, zl, it, status = qp_cuda.solve(
+            kkt, q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter, jnp.where(run, obj0, 0)
+        )
     elif backend == "jaxopt_osqp":
         x, y, zu, zl, it, status = _box_osqp(
             dense(), q_s, A_s, b_s, lo_s, hi_s, x0_s, tol, max_iter
         )
     else:
-        raise ValueError(f"unknown QP backend {backend!r}; use 'ipm', 'pallas' or 'jaxopt_osqp'")
+        raise ValueError(f"unknown QP backend {backend!r}; use 'ipm', 'pallas', 'cuda' or 'jaxopt_osqp'")
     x = jnp.where(run, x, 0)
     y = jnp.where(run, y, 0)
     zu, zl = jnp.where(run, zu, 0), jnp.where(run, zl, 0)
@@ -727,8 +737,9 @@ def solve_qp(
       tol: stopping tolerance (default ``default_tolerance(dtype)`` for "ipm", 1e-3 for
         "jaxopt_osqp"). max_iter: iteration cap (default 50 for "ipm", 4000 for OSQP).
       backend: "ipm" (this module's interior-point method), "pallas" (the same method as
-        one fused kernel per problem, ``vfi_jax.qp_kernel``; ``solve_posture_qp`` only) or
-        "jaxopt_osqp" (BoxOSQP).
+        one fused kernel per problem, ``vfi_jax.qp_kernel``; ``solve_posture_qp`` only), "cuda"
+        (the same method as one CUDA kernel, a warp per problem, ``vfi_jax.qp_cuda``;
+        ``solve_posture_qp`` on a GPU only) or "jaxopt_osqp" (BoxOSQP).
       devices: the flattened batch is split over this many of the default backend's
         devices, all of them for "auto" (on a CPU, one device per core: ``vfi_jax.devices``;
         measured, docs/qp.md, "Devices"); 1 keeps it on one.

@@ -1,0 +1,170 @@
+"""The CUDA kernel of the posture QP (vfi_jax.qp_cuda, ``backend="cuda"``).
+
+The kernel needs a CUDA GPU and nvcc; without them its GPU tests are skipped (with the
+reason) and only the backend's limits and its error for a missing compiler are checked.
+Oracles: the stored reference optima of the benchmark family (``benchmarks/qp_reference.json``,
+quadprog / DAQP / Clarabel on its first 300 problems; the GPU machine has no qpsolvers),
+and the XLA interior-point path, whose steps the kernel takes one for one (``qp_kernel``'s
+port, as tests/test_qp_kernel.py checks for the Pallas kernel).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import jax
+import jax.numpy as jnp
+import pytest
+
+import vfi_jax  # noqa: F401  (float64)
+from vfi_jax import qp, qp_cuda
+from vfi_jax.qp import Status
+from vfi_jax.qp_problems import posture_cost, posture_violation, random_posture_qps, take
+
+VIOL, GAP = 1e-8, 1e-7
+F32_VIOL, F32_GAP = 2e-4, 2e-3
+SEED, DRAW = 20261214, 65536  # scripts/bench_qp.py's problems: the first K of one draw of DRAW
+K = 1024
+REFS = Path(__file__).resolve().parents[1] / "benchmarks" / "qp_reference.json"
+
+_ok, _why = qp_cuda.available()
+gpu = pytest.mark.skipif(not _ok, reason=_why)
+
+
+def jnp_args(p, dtype=jnp.float64):
+    return {k: jnp.asarray(v, dtype) for k, v in p.items()}
+
+
+@pytest.fixture(scope="module")
+def family():
+    """The first K benchmark problems — lane 0 made primal infeasible (two contradictory
+    hard rows), lane 1 given a NaN — the reference optima of lanes 2 … 299, and the
+    kernel's and the XLA path's solutions (one batch each)."""
+    full = random_posture_qps(np.random.default_rng(SEED), DRAW)
+    p = {k: np.array(v[:K]) for k, v in full.items()}
+    del full
+    p["W"][0, -1] = -p["W"][0, -2]  # a·q̇ ≤ −1 and −a·q̇ ≤ −1, both hard
+    p["w"][0, -2:] = -1.0
+    p["s_max"][0, -2:] = 0.0
+    p["J"][1, 0, 0] = np.nan
+    f_ref = np.asarray(json.loads(REFS.read_text()), np.float64)
+    cuda = qp.solve_posture_qp(**jnp_args(p), backend="cuda")
+    xla = qp.solve_posture_qp(**jnp_args(p))
+    return p, f_ref, *(jax.tree_util.tree_map(np.asarray, r) for r in (cuda, xla))
+
+
+@gpu
+def test_cuda_matches_the_reference_optima(family):
+    p, f_ref, r, _ = family
+    lanes = np.arange(2, min(K, len(f_ref)))
+    assert np.all(r.status[lanes] == Status.SOLVED)
+    viol = np.array([posture_violation(take(p, i), r.qd[i], r.s[i]) for i in lanes])
+    cost = np.array([posture_cost(take(p, i), r.qd[i], r.s[i]) for i in lanes])
+    assert viol.max() <= VIOL
+    assert np.max(np.abs(cost - f_ref[lanes]) / np.abs(f_ref[lanes])) <= GAP
+    np.testing.assert_allclose(r.objective[lanes], cost, rtol=1e-12, atol=1e-14)
+    solved = np.flatnonzero(r.status == Status.SOLVED)
+    assert np.all(r.primal_residual[solved] <= VIOL)
+
+
+@gpu
+def test_cuda_takes_the_xla_paths_steps(family):
+    """The same method: the same status everywhere and the same iterations on all but
+    round-off's share of lanes (a lane whose last step lands on the tolerance)."""
+    _, _, r, ref = family
+    np.testing.assert_array_equal(r.status, ref.status)
+    assert np.mean(r.iterations == ref.iterations) >= 0.99
+    assert np.max(np.abs(r.iterations - ref.iterations)) <= 1
+    solved = ref.status == Status.SOLVED  # (an infeasible lane's last iterate is no optimum)
+    np.testing.assert_allclose(r.objective[solved], ref.objective[solved], rtol=1e-8)
+
+
+@gpu
+def test_statuses_of_the_kernel(family):
+    """Contradictory hard rows and non-finite input: each its status, every output finite,
+    zeros for the bad input."""
+    _, _, r, _ = family
+    assert int(r.status[0]) == Status.PRIMAL_INFEASIBLE
+    assert int(r.status[1]) == Status.NON_FINITE_INPUT
+    for leaf in jax.tree_util.tree_leaves(r):
+        assert np.all(np.isfinite(leaf))
+    np.testing.assert_array_equal(r.qd[1], 0.0)
+
+
+@gpu
+def test_warm_start_single_solves_and_the_cap(family):
+    p, f_ref, r, _ = family
+    sub = {key: v[2:8] for key, v in p.items()}
+    x0 = jnp.asarray(np.concatenate([r.qd[2:8], r.s[2:8]], 1))
+    warm = qp.solve_posture_qp(**jnp_args(sub), x0=x0, backend="cuda")
+    assert np.all(np.asarray(warm.status) == Status.SOLVED)
+    for i in range(6):
+        f = posture_cost(take(sub, i), np.asarray(warm.qd[i]), np.asarray(warm.s[i]))
+        assert abs(f - f_ref[i + 2]) <= GAP * abs(f_ref[i + 2])
+        single = qp.solve_posture_qp(**jnp_args(take(sub, i)), backend="cuda")
+        assert int(single.iterations) == int(r.iterations[i + 2])
+        np.testing.assert_allclose(single.qd, r.qd[i + 2], atol=1e-10)
+    capped = qp.solve_posture_qp(**jnp_args(sub), backend="cuda", max_iter=3)
+    assert np.all(np.asarray(capped.status) == Status.MAX_ITER)
+    assert np.all(np.asarray(capped.iterations) == 3)
+
+
+@gpu
+def test_leading_batch_axes(family):
+    """Batch axes (4, 8) are the flat batch of 32, lane for lane."""
+    p, _, r, _ = family
+    sub = {key: v[:32].reshape((4, 8) + v.shape[1:]) for key, v in p.items()}
+    out = qp.solve_posture_qp(**jnp_args(sub), backend="cuda")
+    np.testing.assert_array_equal(np.asarray(out.status).reshape(-1), r.status[:32])
+    np.testing.assert_array_equal(np.asarray(out.iterations).reshape(-1), r.iterations[:32])
+    np.testing.assert_allclose(np.asarray(out.qd).reshape(32, -1), r.qd[:32], rtol=0, atol=1e-12)
+
+
+@gpu
+def test_float32_to_stated_tolerance(family):
+    """float32: every SOLVED lane feasible to 2e-4; the objective within 2e-3 of the optimum
+    on all but 2 % of the SOLVED lanes with a reference (as tests/test_qp_kernel.py)."""
+    p, f_ref, _, _ = family
+    r = qp.solve_posture_qp(**jnp_args(p, jnp.float32), backend="cuda")
+    assert r.qd.dtype == jnp.float32
+    status = np.asarray(r.status)
+    assert status[0] == Status.PRIMAL_INFEASIBLE and status[1] == Status.NON_FINITE_INPUT
+    assert np.all(np.isin(status[2:], [Status.SOLVED, Status.NUMERICAL_ERROR, Status.MAX_ITER]))
+    assert np.mean(status[2:] == Status.SOLVED) >= 0.85
+    assert np.all(np.isfinite(np.asarray(r.qd)))
+    gaps = []
+    for i in 2 + np.flatnonzero(status[2:] == Status.SOLVED):
+        qd, s = np.asarray(r.qd[i], np.float64), np.asarray(r.s[i], np.float64)
+        assert posture_violation(take(p, i), qd, s) <= F32_VIOL
+        if i < len(f_ref):
+            gaps.append(abs(posture_cost(take(p, i), qd, s) - f_ref[i]) / abs(f_ref[i]))
+    assert np.mean(np.array(gaps) <= F32_GAP) >= 0.98
+
+
+def test_cuda_backend_is_for_the_posture_qp_only():
+    n = 3
+    args = (np.eye(n), np.ones(n), np.zeros((0, n)), np.zeros(0), np.eye(n), -np.ones(n),
+            np.ones(n), np.full(n, -np.inf), np.full(n, np.inf))
+    with pytest.raises(ValueError, match="cuda"):
+        qp.solve_qp(*args, backend="cuda")
+    p = jnp_args(take(random_posture_qps(np.random.default_rng(24), 1), 0))
+    with pytest.raises(ValueError, match="restart"):
+        qp.solve_posture_qp(**p, backend="cuda", restart=True)
+
+
+def test_a_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.delenv("CUDA_HOME", raising=False)
+    monkeypatch.delenv("CUDA_PATH", raising=False)
+    with pytest.raises(RuntimeError, match="nvcc"):
+        qp_cuda.nvcc()
+    assert not qp_cuda.available()[0]
+
+
+@pytest.mark.skipif(qp_cuda.has_gpu(), reason="a GPU is present")
+def test_no_gpu_is_a_clear_error():
+    p = jnp_args(take(random_posture_qps(np.random.default_rng(25), 1), 0))
+    with pytest.raises(RuntimeError, match="GPU"):
+        qp.solve_posture_qp(**p, backend="cuda")
