@@ -303,6 +303,29 @@ def test_backing_up_gets_wall_walking_seed_4_out_of_its_dead_ends():
     check_plan(sc, p)
 
 
+@pytest.mark.slow  # ~3 min on 2 cores: 60 s compile, two plans
+def test_backing_up_gets_the_robot_out_of_the_dead_end_scenario():
+    """dead_end (configs/scenarios/dead_end.yaml) is built to strand the rear foot R3: with
+    every non-progress move forbidden (max_backups = 0, plain greedy descent) the plan
+    stops at the dead end, NO_PROGRESS with R3 never moved and the torso short of the goal;
+    with the rule it moves on through non-progress moves, and R3 steps after them; it
+    reaches the goal, self-consistent."""
+    sc = scm.load_scenario("dead_end")
+    greedy = plan(sc, seed=0, max_backups=0)
+    assert greedy.status == PlanStatus.NO_PROGRESS, greedy.meta["status"]
+    assert np.all(greedy.move == Move.PROGRESS)
+    r3 = list(sc.robot.leg_names).index("R3")
+    assert r3 not in set(greedy.foot_of_interest.tolist())  # the stranded foot
+    p = plan(sc, seed=0)
+    assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
+    # the same greedy steps up to the dead end, then non-progress moves out of it
+    k = len(greedy.move)
+    np.testing.assert_array_equal(p.foot_of_interest[:k], greedy.foot_of_interest)
+    assert p.move[k] != Move.PROGRESS
+    assert r3 in set(p.foot_of_interest[k:].tolist())
+    check_plan(sc, p)
+
+
 @pytest.mark.slow  # ~3 min on 2 cores: 80 s compile + 90 s plan
 def test_gap_crossing_seed_0_reaches_the_goal():
     """Regression: with the QP's shifted retries returning their last iterate, every first

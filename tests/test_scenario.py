@@ -13,7 +13,7 @@ from vfi_jax import scenario as scm
 from vfi_jax.environment import boundary_planes
 from vfi_jax.robot import forward_kinematics
 
-EXPECTED = {"flat_ground", "chimney_walking", "wall_walking", "chimney_climbing", "stepping_stones", "gap_crossing"}
+EXPECTED = {"flat_ground", "chimney_walking", "wall_walking", "chimney_climbing", "stepping_stones", "gap_crossing", "dead_end"}
 
 
 def _on_a_surface(sc, p, radius, tol):
