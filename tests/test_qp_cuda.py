@@ -23,6 +23,8 @@ from vfi_jax import qp, qp_cuda
 from vfi_jax.qp import Status
 from vfi_jax.qp_problems import posture_cost, posture_violation, random_posture_qps, take
 
+from kernel_checks import check_same_steps, check_spoiled_lanes, jnp_args, spoil_lanes_0_and_1
+
 VIOL, GAP = 1e-8, 1e-7
 F32_VIOL, F32_GAP = 2e-4, 2e-3
 SEED, DRAW = 20261214, 65536  # scripts/bench_qp.py's problems: the first K of one draw of DRAW
@@ -33,10 +35,6 @@ _ok, _why = qp_cuda.available()
 gpu = pytest.mark.skipif(not _ok, reason=_why)
 
 
-def jnp_args(p, dtype=jnp.float64):
-    return {k: jnp.asarray(v, dtype) for k, v in p.items()}
-
-
 @pytest.fixture(scope="module")
 def family():
     """The first K benchmark problems — lane 0 made primal infeasible (two contradictory
@@ -45,10 +43,7 @@ def family():
     full = random_posture_qps(np.random.default_rng(SEED), DRAW)
     p = {k: np.array(v[:K]) for k, v in full.items()}
     del full
-    p["W"][0, -1] = -p["W"][0, -2]  # a·q̇ ≤ −1 and −a·q̇ ≤ −1, both hard
-    p["w"][0, -2:] = -1.0
-    p["s_max"][0, -2:] = 0.0
-    p["J"][1, 0, 0] = np.nan
+    spoil_lanes_0_and_1(p)
     f_ref = np.asarray(json.loads(REFS.read_text()), np.float64)
     cuda = qp.solve_posture_qp(**jnp_args(p), backend="cuda")
     xla = qp.solve_posture_qp(**jnp_args(p))
@@ -74,11 +69,7 @@ def test_cuda_takes_the_xla_paths_steps(family):
     """The same method: the same status everywhere and the same iterations on all but
     round-off's share of lanes (a lane whose last step lands on the tolerance)."""
     _, _, r, ref = family
-    np.testing.assert_array_equal(r.status, ref.status)
-    assert np.mean(r.iterations == ref.iterations) >= 0.99
-    assert np.max(np.abs(r.iterations - ref.iterations)) <= 1
-    solved = ref.status == Status.SOLVED  # (an infeasible lane's last iterate is no optimum)
-    np.testing.assert_allclose(r.objective[solved], ref.objective[solved], rtol=1e-8)
+    check_same_steps(r, ref)
 
 
 @gpu
@@ -86,11 +77,7 @@ def test_statuses_of_the_kernel(family):
     """Contradictory hard rows and non-finite input: each its status, every output finite,
     zeros for the bad input."""
     _, _, r, _ = family
-    assert int(r.status[0]) == Status.PRIMAL_INFEASIBLE
-    assert int(r.status[1]) == Status.NON_FINITE_INPUT
-    for leaf in jax.tree_util.tree_leaves(r):
-        assert np.all(np.isfinite(leaf))
-    np.testing.assert_array_equal(r.qd[1], 0.0)
+    check_spoiled_lanes(r)
 
 
 @gpu

@@ -18,13 +18,11 @@ from vfi_jax import qp, qp_kernel
 from vfi_jax.qp import Status
 from vfi_jax.qp_problems import posture_cost, posture_violation, random_posture_qps, reference_posture, take
 
+from kernel_checks import check_same_steps, check_spoiled_lanes, jnp_args, spoil_lanes_0_and_1
+
 VIOL, GAP = 1e-8, 1e-7
 F32_VIOL, F32_GAP = 2e-4, 2e-3
 K = 96
-
-
-def jnp_args(p, dtype=jnp.float64):
-    return {k: jnp.asarray(v, dtype) for k, v in p.items()}
 
 
 @pytest.fixture(scope="module")
@@ -33,10 +31,7 @@ def family():
     rows), lane 1 given a NaN — their reference optima (lanes ≥ 2), and the kernel's and the
     XLA path's solutions (one batch each: every compile is paid once)."""
     p = random_posture_qps(np.random.default_rng(21), K)
-    p["W"][0, -1] = -p["W"][0, -2]  # a·q̇ ≤ −1 and −a·q̇ ≤ −1, both hard
-    p["w"][0, -2:] = -1.0
-    p["s_max"][0, -2:] = 0.0
-    p["J"][1, 0, 0] = np.nan
+    spoil_lanes_0_and_1(p)
     refs = [None, None] + [reference_posture(take(p, i)) for i in range(2, K)]
     fused = qp.solve_posture_qp(**jnp_args(p), backend="pallas")
     xla = qp.solve_posture_qp(**jnp_args(p))
@@ -53,16 +48,6 @@ def check_against_references(p, refs, r):
     assert np.max(np.abs(cost - f_ref) / np.abs(f_ref)) <= GAP
     np.testing.assert_allclose(r.objective[2:], cost, rtol=1e-12, atol=1e-14)
     assert np.all(r.primal_residual[2:] <= VIOL)
-
-
-def check_same_steps(r, ref):
-    """The same method: the same status everywhere and the same iterations on all but
-    round-off's share of lanes (a lane whose last step lands on the tolerance)."""
-    np.testing.assert_array_equal(r.status, ref.status)
-    assert np.mean(r.iterations == ref.iterations) >= 0.99
-    assert np.max(np.abs(r.iterations - ref.iterations)) <= 1
-    solved = ref.status == Status.SOLVED  # (an infeasible lane's last iterate is no optimum)
-    np.testing.assert_allclose(r.objective[solved], ref.objective[solved], rtol=1e-8)
 
 
 def test_kernel_matches_the_reference_solvers(family):
@@ -90,11 +75,7 @@ def test_statuses_of_the_kernel(family):
     """Contradictory hard rows and non-finite input: each its status, every output finite,
     zeros for the bad input."""
     _, _, r, _ = family
-    assert int(r.status[0]) == Status.PRIMAL_INFEASIBLE
-    assert int(r.status[1]) == Status.NON_FINITE_INPUT
-    for leaf in jax.tree_util.tree_leaves(r):
-        assert np.all(np.isfinite(leaf))
-    np.testing.assert_array_equal(r.qd[1], 0.0)
+    check_spoiled_lanes(r)
 
 
 @pytest.mark.slow  # 50 s on the 2-core VM (three more interpret-mode compiles)
