@@ -130,17 +130,6 @@ def test_float32_to_stated_tolerance(family):
     assert np.mean(np.array(gaps) <= F32_GAP) >= 0.98
 
 
-def test_cuda_backend_is_for_the_posture_qp_only():
-    n = 3
-    args = (np.eye(n), np.ones(n), np.zeros((0, n)), np.zeros(0), np.eye(n), -np.ones(n),
-            np.ones(n), np.full(n, -np.inf), np.full(n, np.inf))
-    with pytest.raises(ValueError, match="cuda"):
-        qp.solve_qp(*args, backend="cuda")
-    p = jnp_args(take(random_posture_qps(np.random.default_rng(24), 1), 0))
-    with pytest.raises(ValueError, match="restart"):
-        qp.solve_posture_qp(**p, backend="cuda", restart=True)
-
-
 def test_a_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(tmp_path))
     monkeypatch.delenv("CUDA_HOME", raising=False)

@@ -130,12 +130,16 @@ def test_kernel_lowers_to_triton(fresh_traces):
     assert "__gpu$xla.gpu.triton" in text
 
 
-def test_pallas_backend_is_for_the_posture_qp_only():
+@pytest.mark.parametrize("backend", ["pallas", "cuda"])
+def test_single_kernel_backends_are_for_the_posture_qp_only(backend):
+    """Both one-kernel backends (this one and ``"cuda"``, tests/test_qp_cuda.py) solve the
+    posture QP's structure only, without restart: anything else is a clear error, on any
+    machine (the check comes before any kernel is built)."""
     n = 3
     args = (np.eye(n), np.ones(n), np.zeros((0, n)), np.zeros(0), np.eye(n), -np.ones(n),
             np.ones(n), np.full(n, -np.inf), np.full(n, np.inf))
-    with pytest.raises(ValueError, match="pallas"):
-        qp.solve_qp(*args, backend="pallas")
+    with pytest.raises(ValueError, match=backend):
+        qp.solve_qp(*args, backend=backend)
     p = jnp_args(take(random_posture_qps(np.random.default_rng(24), 1), 0))
     with pytest.raises(ValueError, match="restart"):
-        qp.solve_posture_qp(**p, backend="pallas", restart=True)
+        qp.solve_posture_qp(**p, backend=backend, restart=True)
