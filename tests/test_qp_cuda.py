@@ -23,7 +23,8 @@ from vfi_jax import qp, qp_cuda
 from vfi_jax.qp import Status
 from vfi_jax.qp_problems import posture_cost, posture_violation, random_posture_qps, take
 
-from kernel_checks import check_same_steps, check_spoiled_lanes, jnp_args, spoil_lanes_0_and_1
+from kernel_checks import (check_same_steps, check_spoiled_lanes, check_warm_start_single_solves_and_the_cap, jnp_args,
+                           spoil_lanes_0_and_1)
 
 VIOL, GAP = 1e-8, 1e-7
 F32_VIOL, F32_GAP = 2e-4, 2e-3
@@ -83,19 +84,7 @@ def test_statuses_of_the_kernel(family):
 @gpu
 def test_warm_start_single_solves_and_the_cap(family):
     p, f_ref, r, _ = family
-    sub = {key: v[2:8] for key, v in p.items()}
-    x0 = jnp.asarray(np.concatenate([r.qd[2:8], r.s[2:8]], 1))
-    warm = qp.solve_posture_qp(**jnp_args(sub), x0=x0, backend="cuda")
-    assert np.all(np.asarray(warm.status) == Status.SOLVED)
-    for i in range(6):
-        f = posture_cost(take(sub, i), np.asarray(warm.qd[i]), np.asarray(warm.s[i]))
-        assert abs(f - f_ref[i + 2]) <= GAP * abs(f_ref[i + 2])
-        single = qp.solve_posture_qp(**jnp_args(take(sub, i)), backend="cuda")
-        assert int(single.iterations) == int(r.iterations[i + 2])
-        np.testing.assert_allclose(single.qd, r.qd[i + 2], atol=1e-10)
-    capped = qp.solve_posture_qp(**jnp_args(sub), backend="cuda", max_iter=3)
-    assert np.all(np.asarray(capped.status) == Status.MAX_ITER)
-    assert np.all(np.asarray(capped.iterations) == 3)
+    check_warm_start_single_solves_and_the_cap(p, r, lambda i: f_ref[i], "cuda")
 
 
 @gpu

@@ -18,7 +18,8 @@ from vfi_jax import qp, qp_kernel
 from vfi_jax.qp import Status
 from vfi_jax.qp_problems import posture_cost, posture_violation, random_posture_qps, reference_posture, take
 
-from kernel_checks import check_same_steps, check_spoiled_lanes, jnp_args, spoil_lanes_0_and_1
+from kernel_checks import (check_same_steps, check_spoiled_lanes, check_warm_start_single_solves_and_the_cap, jnp_args,
+                           spoil_lanes_0_and_1)
 
 VIOL, GAP = 1e-8, 1e-7
 F32_VIOL, F32_GAP = 2e-4, 2e-3
@@ -81,20 +82,7 @@ def test_statuses_of_the_kernel(family):
 @pytest.mark.slow  # 50 s on the 2-core VM (three more interpret-mode compiles)
 def test_warm_start_single_solves_and_the_cap(family):
     p, refs, r, _ = family
-    sub = {key: v[2:8] for key, v in p.items()}
-    k = 6
-    x0 = jnp.asarray(np.concatenate([r.qd[2:8], r.s[2:8]], 1))
-    warm = qp.solve_posture_qp(**jnp_args(sub), x0=x0, backend="pallas")
-    assert np.all(np.asarray(warm.status) == Status.SOLVED)
-    for i in range(k):
-        f = posture_cost(take(sub, i), np.asarray(warm.qd[i]), np.asarray(warm.s[i]))
-        assert abs(f - refs[i + 2][2]) <= GAP * abs(refs[i + 2][2])
-        single = qp.solve_posture_qp(**jnp_args(take(sub, i)), backend="pallas")
-        assert int(single.iterations) == int(r.iterations[i + 2])
-        np.testing.assert_allclose(single.qd, r.qd[i + 2], atol=1e-10)
-    capped = qp.solve_posture_qp(**jnp_args(sub), backend="pallas", max_iter=3)
-    assert np.all(np.asarray(capped.status) == Status.MAX_ITER)
-    assert np.all(np.asarray(capped.iterations) == 3)
+    check_warm_start_single_solves_and_the_cap(p, r, lambda i: refs[i][2], "pallas")
 
 
 @pytest.mark.slow  # 22 s on the 2-core VM
