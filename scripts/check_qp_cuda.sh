@@ -12,7 +12,7 @@ export PYTHONPATH=. PYTHONUNBUFFERED=1 VFI_JAX_CACHE=${VFI_JAX_CACHE:-/tmp/vfi_j
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader
 nvcc --version | tail -2
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"
-timeout 240 python3 scripts/check_qp_cuda.py --sizes 8192 65536 --warps 1 2 --maxrreg 0 200 184 \
+timeout 240 python3 scripts/check_qp_cuda.py --sizes 8192 65536 --warps 1 2 --maxrreg 200 168 128 \
   --out "$OUT/qp_cuda_check.json" 2>&1 | tee "$OUT/check.log"
 cat "$VFI_JAX_CACHE"/qp_cuda/*.ptxas.txt > "$OUT/ptxas_qp_ipm.txt" 2>/dev/null
 best=$(python3 -c "

@@ -4,10 +4,10 @@
 (Triton) program per problem; ``csrc/qp_ipm.cu`` is the same method, ported line for line,
 as a CUDA kernel in which one warp solves one problem: each lane holds one velocity and
 ⌈m/32⌉ rows, W, A and each iteration's Cholesky factor sit in the warp's shared memory (H
-is read from global memory), the Newton matrix is formed and factored in registers (lane i
-holds row i), and every reduction is a butterfly of warp shuffles. Each warp stops at its
-own convergence. On an H100 it solves the benchmark's 65,536 float64 problems at 2.6× the
-XLA path's rate, with its statuses and accuracy (docs/qp.md, "The CUDA kernel").
+is read from global memory), the Newton matrix's product Wᵀ diag(ω) W is formed on the
+FP64 tensor cores and factored in registers (lane i holds row i), and every reduction is a
+butterfly of warp shuffles. Each warp stops at its own convergence. docs/qp.md ("The CUDA
+kernel") gives its speed on an H100 against the XLA path, and its agreement with it.
 
 The shared library is built on first use with ``nvcc`` (on PATH, or ``$CUDA_HOME/bin``):
 ``-O3 -arch=sm_90`` with no fast math (the float64 accuracy), against the XLA FFI headers of
@@ -42,9 +42,9 @@ import jax.numpy as jnp
 SOURCE = Path(__file__).parent / "csrc" / "qp_ipm.cu"
 FLAGS = ("-O3", "-arch=sm_90", "-std=c++17", "-shared", "-Xcompiler", "-fPIC", "-Xptxas", "-v")
 # build and launch settings, read when a call is traced (docs/qp.md, "The CUDA kernel")
-WARPS = 2  # warps (problems) per thread block (measured: 2 a little faster than 1)
+WARPS = 1  # warps (problems) per thread block (measured: 1 faster than 2 at the register cap 168)
 H_SHARED = False  # H in shared memory too (measured: reading it from global memory is faster)
-MAXRREG = 200  # nvcc's -maxrregcount (None: ptxas's own choice, 255 in float64; 200: 10 warps/SM)
+MAXRREG = 168  # nvcc's -maxrregcount (None: ptxas's own choice; 168: 3 warps a scheduler, 12 an SM)
 MAX_P = 4  # equalities a build supports: p is padded to 1, 2 or 4
 
 

@@ -14,21 +14,29 @@
 //     (n rows of 33 words) sit in the warp's shared memory: odd strides, so lane-strided and
 //     lane-contiguous reads are both free of bank conflicts (19.7 KB a warp for n = 25,
 //     m = 64); H (symmetric) is read from global memory, lane i reading its column i
-//     (coalesced): shared memory then allows 10-11 warps a multiprocessor;
-//   * n is a compile-time constant (QP_N), so every loop over the velocities unrolls;
-//   * the reduced Newton matrix K = H + Wᵀ diag(ω) W + AᵀA/δ + diag(d_q + reg) is formed in
-//     registers, lane i holding row i (n values, every index a compile-time constant), and
-//     factored there column by column (right-looking; the column of L is broadcast by warp
-//     shuffles); each lane writes its row of L to shared memory, and the substitutions read
-//     L[i][j] (forward) and L[j][i] (backward) from there, multiplying by the reciprocal of
-//     the diagonal where qp_kernel divides;
+//     (coalesced): shared memory then allows 11 warps a multiprocessor (one a block);
+//   * n is a compile-time constant (QP_N); the loops of the products with W and H and of the
+//     substitutions are unrolled 4-5 times (QP_ROLL), the Newton matrix's fully, and the
+//     predictor and corrector are two passes of one loop: the iteration's code is then small
+//     enough for the instruction cache (measured: stalls for instructions were most of the
+//     time of a fully unrolled build);
+//   * the reduced Newton matrix K = H + Wᵀ diag(ω) W + AᵀA/δ + diag(d_q + reg): its product
+//     Wᵀ diag(ω) W on the FP64 tensor cores (mma m8n8k4, the lower 8 x 8 tiles), through
+//     shared memory into registers, lane i holding row i (n values, every index a
+//     compile-time constant), and factored there column by column (right-looking; one
+//     reciprocal square root a column; each lane writes its entry of the column to shared
+//     memory, where the others read it); the substitutions read L[i][j] (forward) and
+//     L[j][i] (backward) from there, multiplying by the reciprocal of the diagonal where
+//     qp_kernel divides (1-ulp differences);
+//   * the residuals of an iterate are computed once, after the step that made it, and carried;
 //   * every reduction over a problem's vector (sums, norms, step lengths) is a butterfly of
 //     __shfl_xor_sync, so every lane holds the same value and the warp branches as one;
 //   * each warp stops at its own convergence.
 //
 // Build (qp_cuda.py): nvcc -O3 -arch=sm_90 -std=c++17 -shared -Xcompiler -fPIC -Xptxas -v
 //   -I<jax.ffi.include_dir()> -DQP_N=<n> -DQP_MR=<rows per lane> -DQP_P=<equalities>
-//   [-DQP_MAXRREG=R -maxrregcount=R]; no fast math.
+//   [-DQP_MAXRREG=R -maxrregcount=R]; no fast math. scripts/qp_cuda_driver.cu includes this
+//   file with QP_STANDALONE (the kernel alone, for profilers).
 // Exports the FFI handlers qp_ipm_f64 and qp_ipm_f32 (same kernel, float64 and float32).
 
 #include <cfloat>
@@ -39,10 +47,11 @@
 #include QP_HOST_EMULATION
 #else
 #include <cuda_runtime.h>
-
+#ifndef QP_STANDALONE  // scripts/qp_cuda_driver.cu includes the kernel alone, for profilers
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
+#endif
 #endif
 
 #ifndef QP_MR
@@ -53,6 +62,10 @@ namespace ffi = xla::ffi;
 #endif
 #ifndef QP_N
 #define QP_N 25  // velocities n (<= 32): a compile-time constant, so every loop over them unrolls
+#endif
+#ifndef QP_ROLL
+#define QP_ROLL 1  // 1: the loops of the products and substitutions unrolled 4-5 times, not fully
+                   // (the iteration's code then fits the instruction cache better)
 #endif
 #ifndef QP_H_SHARED
 #define QP_H_SHARED 0  // 1: H in shared memory too (padded 32 x 32); 0: read from global memory
@@ -120,6 +133,20 @@ __device__ __forceinline__ double tabs(double v) { return fabs(v); }
 __device__ __forceinline__ float tabs(float v) { return fabsf(v); }
 __device__ __forceinline__ double tsqrt(double v) { return sqrt(v); }
 __device__ __forceinline__ float tsqrt(float v) { return sqrtf(v); }
+__device__ __forceinline__ double trsqrt(double v) { return rsqrt(v); }  // within 1 ulp
+__device__ __forceinline__ float trsqrt(float v) { return rsqrtf(v); }
+
+// D = A B + D for one 8 x 8 x 4 float64 tile on the tensor cores (PTX mma.m8n8k4 .f64; sm_80+):
+// lane (g, t) = (lane / 4, lane % 4) gives A[g][t] and B[t][g] and holds D[g][2t], D[g][2t + 1]
+__device__ __forceinline__ void mma_m8n8k4(double (&d)[2], double a, double b) {
+#ifdef QP_HOST_EMULATION
+  qp_mma_m8n8k4(d, a, b);
+#else
+  asm("mma.sync.aligned.m8n8k4.row.col.f64.f64.f64.f64 {%0, %1}, {%2}, {%3}, {%0, %1};"
+      : "+d"(d[0]), "+d"(d[1])
+      : "d"(a), "d"(b));
+#endif
+}
 
 template <typename T> __device__ __forceinline__ bool finite(T v) { return (v - v) == T(0); }
 
@@ -150,13 +177,15 @@ template <typename T, int MR, int P> struct Solver {
   T* Ls;        // (n, LD): this iteration's Cholesky factor (row i, column j), zero above
   const T* As;  // (P, LD): A, zero-padded
   static constexpr int n = QP_N, WLD = QP_N | 1;  // W's row stride: odd
+  static constexpr int UR = QP_ROLL ? 4 : 32, UC = QP_ROLL ? 5 : QP_N;  // unrolling: rows, columns
+  static constexpr int NT = (QP_N + 7) / 8, NTILES = NT * (NT + 1) / 2;  // K's 8 x 8 tiles: per side, lower
   int lane, m;
   // data held by this lane
   T q, obj0, q_scale, n_act, a[P], b[P], soft[MR], ps[MR];
   bool up[NG], dn[NG];
   T hi0[NG], lo0[NG];
   // constants
-  T tol, reg, delta, tol_inf, eps;
+  T tol, reg, delta, inv_delta, tol_inf, eps;
   // the factorisation of the current Newton matrix
   T sigma[MR], couple[MR], dinv;  // dinv: 1 / L[lane][lane] (1 on padded lanes)
 
@@ -164,6 +193,7 @@ template <typename T, int MR, int P> struct Solver {
   __device__ void Wx(T v, T out[MR]) const {  // (W v)_r, rows r of this lane
 #pragma unroll
     for (int k = 0; k < MR; ++k) out[k] = T(0);
+#pragma unroll UC
     for (int j = 0; j < n; ++j) {
       T vj = bcast(v, j);
 #pragma unroll
@@ -174,6 +204,7 @@ template <typename T, int MR, int P> struct Solver {
     T acc = T(0);
 #pragma unroll
     for (int k = 0; k < MR; ++k) {
+#pragma unroll UR
       for (int rr = 0; rr < 32; ++rr) {
         int r = 32 * k + rr;
         if (r >= m) break;
@@ -192,7 +223,7 @@ template <typename T, int MR, int P> struct Solver {
   }
   __device__ T Hx(T v) const {  // (H v)_lane, H padded with the identity
     T acc = T(0);
-#pragma unroll
+#pragma unroll UC
     for (int j = 0; j < n; ++j) acc += h_at(j) * bcast(v, j);
     return lane < n ? acc : v;
   }
@@ -227,21 +258,48 @@ template <typename T, int MR, int P> struct Solver {
       omega[k] = d_c * (ps[k] + d_s) / sigma[k];
       couple[k] = soft[k] * d_c / sigma[k];
     }
-    T K[n];  // H + (W ω)ᵀ W, row `lane` (H added first: it is loaded into the accumulators)
+    // (W ω)ᵀ W on the FP64 tensor cores (mma m8n8k4, float64 whatever T is): the lower 8 x 8
+    // tiles (I >= J) of the zero-padded NT8 x NT8 matrix, summed over the rows four at a time.
+    // Lane (g, t) = (lane / 4, lane % 4) holds A[g][t] = ω_r W[r][8I + g] and B[t][g] = W[r][8J + g]
+    // (r = 4 ks + t) and the tile's C[g][2t + c] = K[8I + g][8J + 2t + c], c = 0, 1.
+    const int g = lane >> 2, t4 = lane & 3;
+    double acc[NTILES][2];
 #pragma unroll
-    for (int j = 0; j < n; ++j) K[j] = h_at(j);
+    for (int e = 0; e < NTILES; ++e) acc[e][0] = acc[e][1] = 0.0;
 #pragma unroll
-    for (int k = 0; k < MR; ++k) {  // (W ω)ᵀ W, row `lane`
-      for (int rr = 0; rr < 32; ++rr) {
-        int r = 32 * k + rr;
-        if (r >= m) break;
-        const T* wr = Ws + r * WLD;
-        T om = bcast(omega[k], rr);
-        T wi = lane < n ? wr[lane] * om : T(0);
+    for (int k = 0; k < MR; ++k) {  // rows 32 k + 4 ks + t
+#pragma unroll UR
+      for (int ks = 0; ks < 8; ++ks) {
+        if (32 * k + 4 * ks >= m) break;  // the rows beyond are zero
+        const T* wr = Ws + (32 * k + 4 * ks + t4) * WLD;
+        const double om = double(bcast(omega[k], 4 * ks + t4));
+        double fa[NT], fb[NT];  // the fragments of A and B for each block of 8 columns
 #pragma unroll
-        for (int j = 0; j < n; ++j) K[j] += wi * wr[j];
+        for (int X = 0; X < NT; ++X) {
+          const bool in = 8 * X + g < n;
+          fb[X] = in ? double(wr[8 * X + g]) : 0.0;
+          fa[X] = in ? om * fb[X] : 0.0;
+        }
+#pragma unroll
+        for (int I = 0; I < NT; ++I)
+#pragma unroll
+          for (int J = 0; J <= I; ++J) mma_m8n8k4(acc[I * (I + 1) / 2 + J], fa[I], fb[J]);
       }
     }
+    __syncwarp();  // the last solve's reads of L are done: K's tiles go where L will be
+#pragma unroll
+    for (int I = 0; I < NT; ++I)
+#pragma unroll
+      for (int J = 0; J <= I; ++J)
+#pragma unroll
+        for (int c = 0; c < 2; ++c) {
+          const int row = 8 * I + g, col = 8 * J + 2 * t4 + c;
+          if (row < n && col < n) Ls[row * LD + col] = T(acc[I * (I + 1) / 2 + J][c]);
+        }
+    __syncwarp();
+    T K[n];  // H + (W ω)ᵀ W, row `lane`: the lower triangle's row, the upper part read as its column
+#pragma unroll
+    for (int j = 0; j < n; ++j) K[j] = lane < n ? Ls[j <= lane ? lane * LD + j : j * LD + lane] + h_at(j) : T(0);
     const T dq = d[MR] + reg;
 #pragma unroll
     for (int j = 0; j < n; ++j) {
@@ -249,26 +307,27 @@ template <typename T, int MR, int P> struct Solver {
 #pragma unroll
       for (int k = 0; k < P; ++k) aa += a[k] * As[k * LD + j];
       T v = K[j];
-      v = v + aa / delta;
+      v = v + aa * inv_delta;
       if (j == lane) {
         v = v + dq;
         v = v + shift * v;
       }
       K[j] = v;
     }
-    // Cholesky, right-looking, one column per step (qp_kernel._factor); L into shared memory
+    // Cholesky, right-looking, one column per step (qp_kernel._factor); L into shared memory,
+    // from where every lane reads the column's entries it needs (one load, not two shuffles)
     __syncwarp();
-    T dself = T(1);
+    dinv = T(1);
 #pragma unroll
     for (int j = 0; j < n; ++j) {
-      T piv = tsqrt(bcast(K[j], j));
-      T l = lane >= j ? K[j] / piv : T(0);
+      T rpiv = trsqrt(bcast(K[j], j));  // 1 / L[j][j]: one reciprocal square root, no division
+      T l = lane >= j ? K[j] * rpiv : T(0);
       if (lane < n) Ls[lane * LD + j] = l;
-      if (lane == j) dself = l;
+      if (lane == j) dinv = rpiv;
+      __syncwarp();
 #pragma unroll
-      for (int c = j + 1; c < n; ++c) K[c] -= l * bcast(l, c);
+      for (int c = j + 1; c < n; ++c) K[c] -= l * Ls[c * LD + j];
     }
-    dinv = T(1) / dself;
     __syncwarp();
   }
 
@@ -276,12 +335,14 @@ template <typename T, int MR, int P> struct Solver {
   // reciprocal of the diagonal for its quotient: a division's latency off each step); lanes >= n get 0
   __device__ T cho_solve(T r) const {
     T y = T(0);
+#pragma unroll UC
     for (int j = 0; j < n; ++j) {  // L y = r, column j of L at step j
       T yj = bcast(r * dinv, j);
       r -= yj * (lane < n ? Ls[lane * LD + j] : T(0));
       if (lane == j) y = yj;
     }
     T x = T(0);
+#pragma unroll UC
     for (int i = 0; i < n; ++i) {  // Lᵀ x = y, row j of L at step j = n − 1 − i
       int j = n - 1 - i;
       T xj = bcast(y * dinv, j);
@@ -293,7 +354,7 @@ template <typename T, int MR, int P> struct Solver {
 
   // solve(r1q, r1s, w, r2) → (dq, ds, dy, dg) of the regularised Newton system
   __device__ void solve(T r1q, const T r1s[MR], const T w[NG], const T r2[P], St& st_out, T dg[NG]) const {
-    T rq = r1q - w[MR] + ATy(r2) / delta;
+    T rq = r1q - w[MR] + ATy(r2) * inv_delta;
     T rs[MR], tmp[MR];
 #pragma unroll
     for (int k = 0; k < MR; ++k) {
@@ -313,7 +374,7 @@ template <typename T, int MR, int P> struct Solver {
       dg[MR + 1 + k] = ds;
     }
 #pragma unroll
-    for (int k = 0; k < P; ++k) st_out.y[k] = (adq[k] - r2[k]) / delta;
+    for (int k = 0; k < P; ++k) st_out.y[k] = (adq[k] - r2[k]) * inv_delta;
     st_out.xq = dq;
     dg[MR] = dq;
   }
@@ -526,7 +587,7 @@ __global__ void __launch_bounds__(32 * 4) qp_ipm_kernel(
   S s;
   s.Ws = Ws; s.Hg = H; s.Hs = Hs; s.Ls = Ls; s.As = As;
   s.lane = lane; s.m = m;
-  s.tol = T(c.tol); s.reg = T(c.reg); s.delta = T(c.delta); s.tol_inf = T(c.tol_inf);
+  s.tol = T(c.tol); s.reg = T(c.reg); s.delta = T(c.delta); s.inv_delta = T(1) / s.delta; s.tol_inf = T(c.tol_inf);
   s.eps = Lim<T>::eps();
   s.q = lane < n ? qv[lane] : T(0);
   s.obj0 = obj0v[prob];
@@ -598,12 +659,9 @@ __global__ void __launch_bounds__(32 * 4) qp_ipm_kernel(
 #pragma unroll
     for (int k = 0; k < P; ++k) st.y[k] = T(0);
   }
-  int status;
-  {
-    Rs R;
-    s.residuals(st, R);
-    status = R.status;
-  }
+  Rs R;  // the residuals of st, carried from the step that made it
+  s.residuals(st, R);
+  int status = R.status;
   int it = 0;
   bool failed = false, saved_ok = false;
   T shift = T(0);
@@ -616,37 +674,38 @@ __global__ void __launch_bounds__(32 * 4) qp_ipm_kernel(
       s.weights(st, d);
       s.factor(d, shift);
     }
-    Rs R;
-    s.residuals(st, R);
     T mu = R.gap / s.n_act;
+    // predictor (affine scaling), then Mehrotra's centring σ = (μ_aff / μ)³ and the corrector:
+    // two passes of one loop, so the Newton step's code is there once
     T rc_u[NG], rc_l[NG];
-    T sig;
-    {  // predictor (affine scaling), then Mehrotra's centring σ = (μ_aff / μ)³
 #pragma unroll
-      for (int e = 0; e < NG; ++e) {
-        rc_u[e] = -st.tu[e] * st.zu[e];
-        rc_l[e] = -st.tl[e] * st.zl[e];
-      }
-      St aff;
-      T a_aff = nmin(T(1), s.newton(st, R, rc_u, rc_l, aff));
+    for (int e = 0; e < NG; ++e) {
+      rc_u[e] = -st.tu[e] * st.zu[e];
+      rc_l[e] = -st.tl[e] * st.zl[e];
+    }
+    St nw;
+    T a_max;
+#pragma unroll 1
+    for (int pass = 0;; ++pass) {
+      a_max = s.newton(st, R, rc_u, rc_l, nw);
+      if (pass == 1) break;
+      const T a_aff = nmin(T(1), a_max);
       T loc = T(0);
 #pragma unroll
       for (int e = 0; e < NG; ++e)
-        loc += (st.tu[e] + a_aff * aff.tu[e]) * (st.zu[e] + a_aff * aff.zu[e]) +
-               (st.tl[e] + a_aff * aff.tl[e]) * (st.zl[e] + a_aff * aff.zl[e]);
+        loc += (st.tu[e] + a_aff * nw.tu[e]) * (st.zu[e] + a_aff * nw.zu[e]) +
+               (st.tl[e] + a_aff * nw.tl[e]) * (st.zl[e] + a_aff * nw.zl[e]);
       T mu_aff = wsum(loc) / s.n_act;
       T ratio = mu_aff / nmax(mu, tiny);
       ratio = ratio != ratio ? ratio : (ratio < T(0) ? T(0) : (ratio > T(1) ? T(1) : ratio));
-      sig = ratio * ratio * ratio;
+      const T sig = ratio * ratio * ratio;
       // corrector: centring plus the second-order term of the complementarity
 #pragma unroll
       for (int e = 0; e < NG; ++e) {
-        rc_u[e] = s.up[e] ? -st.tu[e] * st.zu[e] + sig * mu - aff.tu[e] * aff.zu[e] : T(0);
-        rc_l[e] = s.dn[e] ? -st.tl[e] * st.zl[e] + sig * mu - aff.tl[e] * aff.zl[e] : T(0);
+        rc_u[e] = s.up[e] ? -st.tu[e] * st.zu[e] + sig * mu - nw.tu[e] * nw.zu[e] : T(0);
+        rc_l[e] = s.dn[e] ? -st.tl[e] * st.zl[e] + sig * mu - nw.tl[e] * nw.zl[e] : T(0);
       }
     }
-    St nw;
-    T a_max = s.newton(st, R, rc_u, rc_l, nw);
     T alpha = nmin(T(1), frac * a_max);
     nw.xq = st.xq + alpha * nw.xq;
 #pragma unroll
@@ -680,7 +739,10 @@ __global__ void __launch_bounds__(32 * 4) qp_ipm_kernel(
     }
     T new_shift = fin ? (shift > first ? shift / T(100) : T(0)) : nmax(T(100) * shift, first);
     status = fin ? NR.status : (new_shift > max_shift ? NUM_ERR : status);
-    if (fin) st = nw;
+    if (fin) {
+      st = nw;
+      R = NR;
+    }
     shift = new_shift;
     ++it;
   }
@@ -702,7 +764,7 @@ __global__ void __launch_bounds__(32 * 4) qp_ipm_kernel(
   }
 }
 
-#ifdef QP_HOST_EMULATION
+#if defined(QP_HOST_EMULATION) || defined(QP_STANDALONE)
 }  // namespace
 #else
 
@@ -780,4 +842,4 @@ ffi::Error qp_ipm_impl(cudaStream_t stream, ffi::Buffer<DT> H, ffi::Buffer<DT> q
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(qp_ipm_f64, qp_ipm_impl<ffi::F64>, QP_BIND(ffi::F64));
 XLA_FFI_DEFINE_HANDLER_SYMBOL(qp_ipm_f32, qp_ipm_impl<ffi::F32>, QP_BIND(ffi::F32));
-#endif  // QP_HOST_EMULATION
+#endif  // QP_HOST_EMULATION || QP_STANDALONE
