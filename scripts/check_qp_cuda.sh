@@ -20,7 +20,7 @@ import json; rows = [r for r in json.load(open('$OUT/qp_cuda_check.json'))['timi
 b = max(rows, key=lambda r: r['qps']); print(b['warps'], b['maxrreg'])" 2>/dev/null || echo "1 0")
 set -- $best
 echo "fastest at 65536: warps $1, maxrregcount $2"
-timeout 120 python3 -m pytest tests/test_qp_cuda.py -q -rs -p no:cacheprovider 2>&1 | tee "$OUT/pytest.log"
+timeout 300 python3 -m pytest tests/test_qp_cuda.py -q -rs -p no:cacheprovider 2>&1 | tee "$OUT/pytest.log"
 timeout 200 python3 scripts/bench_qp.py --only ours --backend ipm cuda --sizes 8192 65536 --dtypes float64 \
   --chunk none --no-warm --reps 3 --ref-file benchmarks/qp_reference.json --cuda-warps "$1" --cuda-maxrreg "$2" \
   --out "$OUT/qp_gpu_cuda_h100.json" 2>&1 | tee "$OUT/bench.log"

@@ -24,8 +24,8 @@
 //     Wᵀ diag(ω) W on the FP64 tensor cores (mma m8n8k4, the lower 8 x 8 tiles), through
 //     shared memory into registers, lane i holding row i (n values, every index a
 //     compile-time constant), and factored there column by column (right-looking; one
-//     reciprocal square root a column; each lane writes its entry of the column to shared
-//     memory, where the others read it); the substitutions read L[i][j] (forward) and
+//     square root and one division a column, for 1 / L[j][j]; each lane writes its entry of
+//     the column to shared memory, where the others read it); the substitutions read L[i][j] (forward) and
 //     L[j][i] (backward) from there, multiplying by the reciprocal of the diagonal where
 //     qp_kernel divides (1-ulp differences);
 //   * the residuals of an iterate are computed once, after the step that made it, and carried;
@@ -133,8 +133,10 @@ __device__ __forceinline__ double tabs(double v) { return fabs(v); }
 __device__ __forceinline__ float tabs(float v) { return fabsf(v); }
 __device__ __forceinline__ double tsqrt(double v) { return sqrt(v); }
 __device__ __forceinline__ float tsqrt(float v) { return sqrtf(v); }
-__device__ __forceinline__ double trsqrt(double v) { return rsqrt(v); }  // within 1 ulp
-__device__ __forceinline__ float trsqrt(float v) { return rsqrtf(v); }
+// 1 / √v, each step correctly rounded: CUDA's rsqrt (within 1 ulp, 6 % faster in all) sent one of
+// the benchmark's first 8,192 problems to NUMERICAL_ERROR where the XLA path solves it
+__device__ __forceinline__ double trsqrt(double v) { return 1.0 / sqrt(v); }
+__device__ __forceinline__ float trsqrt(float v) { return 1.0f / sqrtf(v); }
 
 // D = A B + D for one 8 x 8 x 4 float64 tile on the tensor cores (PTX mma.m8n8k4 .f64; sm_80+):
 // lane (g, t) = (lane / 4, lane % 4) gives A[g][t] and B[t][g] and holds D[g][2t], D[g][2t + 1]
@@ -320,7 +322,7 @@ template <typename T, int MR, int P> struct Solver {
     dinv = T(1);
 #pragma unroll
     for (int j = 0; j < n; ++j) {
-      T rpiv = trsqrt(bcast(K[j], j));  // 1 / L[j][j]: one reciprocal square root, no division
+      T rpiv = trsqrt(bcast(K[j], j));  // 1 / L[j][j]: the column's one square root and division
       T l = lane >= j ? K[j] * rpiv : T(0);
       if (lane < n) Ls[lane * LD + j] = l;
       if (lane == j) dinv = rpiv;
