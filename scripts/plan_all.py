@@ -28,7 +28,7 @@ import numpy as np
 from vfi_jax import machine as vm
 from vfi_jax import planner
 from vfi_jax.io import save_plan
-from vfi_jax.scenario import SEARCH_TARGETS, builtin_scenarios, load_scenario
+from vfi_jax.scenario import SEARCH_TARGETS, builtin_scenarios, load_scenario, with_params
 
 
 def _summary(rows):
@@ -65,6 +65,7 @@ def main():
                          "in the tree (default: the scenario's)")
     ap.add_argument("--balance-weight", type=float, default=None,
                     help="search.balance_weight (default: the scenario's)")
+    ap.add_argument("--qp-backend", default=None, help="posture QP backend, qp.backend (default: the scenario's)")
     ap.add_argument("--plans-dir", default=None, help="save each plan under DIR/<scenario>-h<k>-s<seed>/")
     ap.add_argument("--out", default="benchmarks/plan_all_cpu.json")
     ap.add_argument("--jsonl", default=None, help="append one JSON line per finished plan to this file")
@@ -79,6 +80,8 @@ def main():
           f"{'plan s':>7s} {'compile s':>9s} {'calls':>6s} {'QPs':>8s}")
     for name in names:
         sc = load_scenario(name)
+        if a.qp_backend is not None:
+            sc = with_params(sc, qp_backend=a.qp_backend)
         for k in a.horizons:
             for seed in a.seeds:
                 extra = {} if a.timeout is None else {"timeout_s": a.timeout}
@@ -98,6 +101,7 @@ def main():
                                               "deepening", "target", "balance_weight", "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
                                               "compile_time_s", "n_posture_calls", "n_qp_solves", "final_goal_error")}
                 row.update({key: m["search"][key] for key in ("timeout_s", "max_posture_calls")})
+                row["qp_backend"] = sc.params.qp_backend
                 rows.append(row)
                 if a.jsonl:
                     with open(a.jsonl, "a") as f:

@@ -35,6 +35,7 @@ def _write(tmp_path, mutate):
         (lambda d: d["qp"].update(linalg="qr"), "qp.linalg", "expected one of"),
         (lambda d: d["qp"].update(compact="yes"), "qp.compact", "expected"),
         (lambda d: d["qp"].update(restart=1), "qp.restart", "expected"),
+        (lambda d: d["qp"].update(backend="cuda", restart=True), "qp.restart", "runs without restart"),
         (lambda d: d.pop("posture"), "posture", "missing key"),
     ],
 )
@@ -53,3 +54,4 @@ def test_values_are_read(tmp_path):
     p = pm.load_posture_params(path)
     assert p.eta_d == 2.5 and p.support.max_normal_force == float("inf") and p.qp_linalg == "columns"
     assert p.qp_compact is False and p.qp_restart is True
+    assert pm.load_posture_params(_write(tmp_path, lambda d: d["qp"].update(backend="cuda"))).qp_backend == "cuda"

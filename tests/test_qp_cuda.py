@@ -119,6 +119,30 @@ def test_float32_to_stated_tolerance(family):
     assert np.mean(np.array(gaps) <= F32_GAP) >= 0.98
 
 
+@gpu
+def test_the_posture_generator_on_the_cuda_backend_reaches_the_xla_paths_stances():
+    """Inside the posture generator (vmapped calls, compacted loops, warm starts, the drift
+    QP with its single row): the wall scene's calls of tests/test_posture.py end with the same
+    statuses and stances, and about the same number of QP solves, on either backend."""
+    from vfi_jax import posture as pm
+    from vfi_jax import scenes
+
+    def run(backend):
+        problem, q0, stance = scenes.wall_scene(pm.PostureParams(qp_backend=backend))
+        calls = [(f, scenes.FLOOR) for f in range(6)] + [(0, scenes.WALL), (3, scenes.FAR)]
+        st = jax.tree.map(lambda a: jnp.stack([a] * len(calls)), stance)
+        res = pm.expand(problem, jnp.tile(q0, (len(calls), 1)), st, jnp.array([c[0] for c in calls]),
+                        jnp.array([c[1] for c in calls]))
+        return jax.tree.map(np.asarray, res)
+
+    cuda, xla = run("cuda"), run("ipm")
+    np.testing.assert_array_equal(cuda.status, xla.status)
+    assert (xla.status == pm.PostureStatus.SUCCESS).sum() >= 6  # the floor and wall calls succeed
+    np.testing.assert_allclose(cuda.stance.feet, xla.stance.feet, atol=1e-4)
+    np.testing.assert_array_equal(cuda.stance.in_contact, xla.stance.in_contact)
+    np.testing.assert_allclose(cuda.qp_solves, xla.qp_solves, rtol=0.05)
+
+
 def test_a_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(tmp_path))
     monkeypatch.delenv("CUDA_HOME", raising=False)

@@ -104,7 +104,7 @@ class PostureParams:
     trajectory_length: int = 400  # T, samples in the trajectory buffer
     blocking: tuple = (-1, 0, 1, -1, 3, 4)  # blocking foot of each leg (-1: none), §4.3
     contact_rows: str = "linear"  # "linear": (11) as a cube, (17) as a slab; "squared": as printed
-    qp_backend: str = "ipm"
+    qp_backend: str = "ipm"  # vfi_jax.qp.solve_posture_qp's backend: ipm, pallas, cuda (GPU) or jaxopt_osqp
     qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.cholesky; "auto": qp's default)
     qp_compact: bool = True  # vmapped batches compact their unfinished calls and QP solves (vfi_jax.batching)
     qp_restart: bool = False  # restart a QP stopped by its iteration cap with robust steps (vfi_jax.qp)
@@ -686,7 +686,7 @@ PLANNER_SCHEMA = cfg.Record({
         "max_normal_force": cfg.Field(cfg.Nullable(_P), None), "box": cfg.Field(_P, None),
     }), {}),
     "qp": cfg.Field(cfg.Record({
-        "backend": cfg.Field(cfg.Str(choices=("ipm", "pallas", "jaxopt_osqp")), None),
+        "backend": cfg.Field(cfg.Str(choices=("ipm", "pallas", "cuda", "jaxopt_osqp")), None),
         "linalg": cfg.Field(cfg.Str(choices=("auto",) + cholesky.METHODS), None),
         "compact": cfg.Field(cfg.Bool(), None),
         "restart": cfg.Field(cfg.Bool(), None),
@@ -710,6 +710,9 @@ def posture_params_from_dict(data: dict, leg_names, source="<dict>") -> PostureP
     for key in ("backend", "linalg", "compact", "restart"):
         if data.get("qp", {}).get(key) is not None:
             post[f"qp_{key}"] = data["qp"][key]
+    if post.get("qp_restart") and post.get("qp_backend") in ("pallas", "cuda"):
+        raise cfg.ConfigError(source, "qp.restart", f"the '{post['qp_backend']}' backend runs without restart; "
+                              "expected false (or the ipm backend)")
     params = PostureParams(**post, support=SupportParams(**sup))
     # the witness must be a valid start for the next call, whose no-sliding rows (11)
     # centre the placed foot on its projection onto π_con: so h must fit inside them

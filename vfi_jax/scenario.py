@@ -372,3 +372,8 @@ def with_search(sc: Scenario, **changes) -> Scenario:
     """A copy of ``sc`` with search settings changed (e.g. ``horizon=2``)."""
     return dataclasses.replace(sc, search=dataclasses.replace(sc.search, **changes))
 
+
+def with_params(sc: Scenario, **changes) -> Scenario:
+    """A copy of ``sc`` with posture-generator parameters changed (e.g. ``qp_backend="cuda"``)."""
+    return _with_problem(dataclasses.replace(sc, params=dataclasses.replace(sc.params, **changes)))
+

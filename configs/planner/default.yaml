@@ -54,7 +54,9 @@ support:
   box: 5.0                # half-size of the square that bounds every LP (m)
 
 qp:
-  backend: ipm            # ipm (vfi_jax.qp), pallas (the same as one fused kernel: faster on a GPU in float32 only, docs/qp.md) or jaxopt_osqp (jaxopt BoxOSQP)
+  backend: ipm            # ipm (vfi_jax.qp), pallas (the same as one fused kernel: faster on a GPU in float32 only),
+                          # cuda (the same as one CUDA kernel, a warp per problem: GPU and nvcc only, 5x the ipm
+                          # QP rate on an H100 in float64) or jaxopt_osqp (jaxopt BoxOSQP); docs/qp.md
   linalg: auto            # IPM Newton solves: auto, lapack, columns or scalar (vfi_jax.cholesky; docs/qp.md)
   compact: true           # vmapped batches gather their unfinished posture calls and QP solves into
                           # smaller batches as the others finish (vfi_jax.batching; docs/qp.md, same results)
