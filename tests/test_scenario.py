@@ -168,6 +168,14 @@ def test_a_scenario_posture_section_overrides_its_planner_file(tmp_path):
     assert others == {k: v for k, v in vars(base).items() if k not in ("balance_margin", "blocking")}
 
 
+def test_with_params_changes_the_problem_the_posture_generator_gets():
+    sc = scm.load_scenario("flat_ground")
+    other = scm.with_params(sc, qp_backend="pallas", balance_margin=0.02)
+    assert other.params.qp_backend == "pallas" and other.problem.params == other.params
+    assert other.params.balance_margin == 0.02 and other.problem.env is sc.problem.env
+    assert sc.params.qp_backend == "ipm" and sc.problem.params.qp_backend == "ipm"  # the original is untouched
+
+
 def test_unknown_builtin_name():
     with pytest.raises(cfg.ConfigError, match="unknown scenario 'moon_walk'.*flat_ground"):
         scm.load_scenario("moon_walk")
