@@ -21,12 +21,13 @@ from __future__ import annotations
 import argparse
 import json
 import time
+import typing
 from pathlib import Path
 
 import numpy as np
 
 from vfi_jax import machine as vm
-from vfi_jax import planner
+from vfi_jax import planner, qp
 from vfi_jax.io import save_plan
 from vfi_jax.scenario import SEARCH_TARGETS, builtin_scenarios, load_scenario, with_params
 
@@ -65,7 +66,8 @@ def main():
                          "in the tree (default: the scenario's)")
     ap.add_argument("--balance-weight", type=float, default=None,
                     help="search.balance_weight (default: the scenario's)")
-    ap.add_argument("--qp-backend", default=None, help="posture QP backend, qp.backend (default: the scenario's)")
+    ap.add_argument("--qp-backend", choices=typing.get_args(qp.Backend), default=None,
+                    help="posture QP backend, qp.backend (default: the scenario's)")
     ap.add_argument("--plans-dir", default=None, help="save each plan under DIR/<scenario>-h<k>-s<seed>/")
     ap.add_argument("--out", default="benchmarks/plan_all_cpu.json")
     ap.add_argument("--jsonl", default=None, help="append one JSON line per finished plan to this file")

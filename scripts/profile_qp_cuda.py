@@ -47,6 +47,7 @@ def problems(size: int) -> dict:
 def dump(out: Path, size: int) -> None:
     """Write the kernel's arguments for the first `size` benchmark problems to `out`."""
     out.mkdir(parents=True, exist_ok=True)
+    (out / "xla_reference.npz").unlink(missing_ok=True)  # run --check's cache of the old problems
 
     def save(*arrays, attrs):
         for name, a in zip(ARGS, arrays):

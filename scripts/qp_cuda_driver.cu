@@ -88,6 +88,7 @@ int main(int argc, char** argv) {
   const auto meta = read_meta(dir);
   const int64_t B = int64_t(num(meta, "B"));
   const int n = QP_N, m = int(num(meta, "m")), p = int(num(meta, "p"));
+  if (int(num(meta, "n")) != n) fail("meta.txt's n differs from this build's QP_N");
   if (m > 32 * QP_MR || p > QP_P) fail("m or p exceeds this build's QP_MR or QP_P");
   Consts c{num(meta, "tol"),       num(meta, "reg"),     num(meta, "delta"),
            num(meta, "max_shift"), num(meta, "tol_inf"), num(meta, "theta"),

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import enum
 import functools
+import typing
 from dataclasses import dataclass, field
 
 import jax
@@ -44,7 +45,7 @@ from vfi_jax.devices import spread
 from vfi_jax.environment import Environment, active_obstacles, contact_line, plane_distance
 from vfi_jax.guide import GuidePath, desired_orientation, foot_potential, slowest_progress, torso_target
 from vfi_jax.qp import Status as QPStatus
-from vfi_jax.qp import default_tolerance, solve_posture_qp
+from vfi_jax.qp import Backend, default_tolerance, solve_posture_qp
 from vfi_jax.robot import POS, ROT, Robot, integrate_configuration, kinematics_and_jacobians
 from vfi_jax.support import SupportParams, com_margin, support_polygon
 
@@ -686,7 +687,7 @@ PLANNER_SCHEMA = cfg.Record({
         "max_normal_force": cfg.Field(cfg.Nullable(_P), None), "box": cfg.Field(_P, None),
     }), {}),
     "qp": cfg.Field(cfg.Record({
-        "backend": cfg.Field(cfg.Str(choices=("ipm", "pallas", "cuda", "jaxopt_osqp")), None),
+        "backend": cfg.Field(cfg.Str(choices=typing.get_args(Backend)), None),
         "linalg": cfg.Field(cfg.Str(choices=("auto",) + cholesky.METHODS), None),
         "compact": cfg.Field(cfg.Bool(), None),
         "restart": cfg.Field(cfg.Bool(), None),

@@ -1,7 +1,7 @@
 """The posture QP's interior-point method as one CUDA kernel, one warp per problem (XLA FFI).
 
 ``vfi_jax.qp_kernel`` runs ``qp._IPM`` for the posture structure as one fused Pallas
-(Triton) program per problem; ``csrc/qp_ipm.cu`` is the same method, ported line for line,
+(Triton) program per problem; ``csrc/qp_ipm.cu`` is the same method, ported step for step,
 as a CUDA kernel in which one warp solves one problem: each lane holds one velocity and
 ⌈m/32⌉ rows, W, A and each iteration's Cholesky factor sit in the warp's shared memory (H
 is read from global memory), the Newton matrix's product Wᵀ diag(ω) W is formed on the

@@ -2,9 +2,10 @@
 // XLA FFI handler (vfi_jax/qp_cuda.py builds, loads and calls it; docs/qp.md, "The CUDA kernel").
 //
 // It is vfi_jax/qp_kernel.py (the fused Pallas kernel, itself qp._IPM step for step for the
-// posture structure) ported line for line: the same start, Mehrotra predictor-corrector,
+// posture structure) ported step for step: the same start, Mehrotra predictor-corrector,
 // stopping and infeasibility tests, shifted retries of a non-finite step, the saved iterate,
-// the same statuses and iteration counts. Only the layout differs:
+// the same statuses and iteration counts (up to rounding: the benchmark's first 8,192 problems
+// agree in status, their iterations to 3). The layout and the order of work differ:
 //
 //   * one warp (32 lanes) solves one problem; lane j holds velocity q̇_j (n <= 32; lanes
 //     j >= n are padded velocities with H = 1 and no rows or bounds, so they stay 0), and
@@ -61,7 +62,7 @@ namespace ffi = xla::ffi;
 #define QP_P 1  // equalities (p <= QP_P; padded rows are zero)
 #endif
 #ifndef QP_N
-#define QP_N 25  // velocities n (<= 32): a compile-time constant, so every loop over them unrolls
+#define QP_N 25  // velocities n (<= 32): a compile-time constant (loop bounds, register arrays)
 #endif
 #ifndef QP_ROLL
 #define QP_ROLL 1  // 1: the loops of the products and substitutions unrolled 4-5 times, not fully
@@ -131,8 +132,6 @@ __device__ __forceinline__ int wsum_i(int v) {
 
 __device__ __forceinline__ double tabs(double v) { return fabs(v); }
 __device__ __forceinline__ float tabs(float v) { return fabsf(v); }
-__device__ __forceinline__ double tsqrt(double v) { return sqrt(v); }
-__device__ __forceinline__ float tsqrt(float v) { return sqrtf(v); }
 // 1 / √v, each step correctly rounded: CUDA's rsqrt (within 1 ulp, 6 % faster in all) sent one of
 // the benchmark's first 8,192 problems to NUMERICAL_ERROR where the XLA path solves it
 __device__ __forceinline__ double trsqrt(double v) { return 1.0 / sqrt(v); }
