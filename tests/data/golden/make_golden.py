@@ -1,0 +1,15 @@
+"""Make the behaviour-preservation reference plans (issue 34) with today's main."""
+import json, subprocess, sys
+import numpy as np
+import vfi_jax
+from vfi_jax.planner import plan, Plan
+commit = subprocess.check_output(["git", "rev-parse", "HEAD"], text=True).strip()
+for name in ("flat_ground", "stepping_stones"):
+    p = plan(name, seed=0, horizon=1)
+    out = f"tests/data/golden/{name}_s0_h1"
+    np.savez_compressed(out + ".npz", **{k: getattr(p, k) for k in Plan.ARRAYS})
+    meta = {k: p.meta[k] for k in ("scenario", "seed", "horizon", "status", "n_steps", "n_stance_changes",
+                                   "n_backups", "n_sidesteps", "n_posture_calls", "n_qp_solves", "n_layers")}
+    meta["commit"] = commit
+    json.dump(meta, open(out + ".json", "w"), indent=1)
+    print(name, meta, p.meta["planning_time_s"], flush=True)
