@@ -1,4 +1,5 @@
-"""YAML configuration files → validated Python values, with one error type.
+"""YAML configuration files → validated Python values, with one error type (the ground floor
+of ``vfi_jax.config``; the robot, planner and scenario loaders are its sibling modules).
 
 A schema is a tree of small validator objects; ``validate(data, schema)`` walks the data
 and the schema together and returns plain Python values (floats, ``numpy`` float64
@@ -335,11 +336,12 @@ _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _constru
 def packaged(*parts):
     """A built-in configuration file, e.g. ``packaged("robots", "corin.yaml")``: from the
     installed package (``vfi_jax.configs``, mapped from the repository's ``configs/``), or
-    from ``configs/`` beside the package when running from an uninstalled checkout."""
+    from ``configs/`` beside the package when running from an uninstalled checkout
+    (``<repo>/vfi_jax/config/schema.py`` → ``<repo>/configs``)."""
     try:
         return importlib.resources.files("vfi_jax.configs").joinpath(*parts)
     except ModuleNotFoundError:
-        return Path(__file__).resolve().parent.parent.joinpath("configs", *parts)
+        return Path(__file__).resolve().parents[2].joinpath("configs", *parts)
 
 
 def load_yaml(path) -> Any:
