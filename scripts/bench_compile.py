@@ -92,7 +92,8 @@ def _kinematics_case(batch: int):
     import jax.numpy as jnp
 
     from vfi_jax import posture
-    from vfi_jax.robot import load_robot, random_configuration
+    from vfi_jax.config.robot import load_robot
+    from vfi_jax.robot import random_configuration
 
     robot = load_robot()
     q = random_configuration(robot, jax.random.PRNGKey(0), (batch,))
@@ -106,8 +107,9 @@ def _expand_case(batch: int):
 
     from vfi_jax import posture as pm
     from vfi_jax import scenes
+    from vfi_jax.config.robot import load_robot
 
-    problem, q0, stance = scenes.wall_scene(pm.PostureParams())
+    problem, q0, stance = scenes.wall_scene(load_robot(), pm.PostureParams())
     four = pm.Stance(stance.feet, stance.normals, stance.in_contact.at[1].set(False), stance.surface)
     calls = [(f, scenes.FLOOR, stance) for f in range(6)] + [
         (0, scenes.WALL, stance), (3, scenes.FAR, stance), (0, scenes.FLOOR, four)]

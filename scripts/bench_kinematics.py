@@ -36,10 +36,10 @@ import mujoco
 from mujoco import mjx
 
 from vfi_jax import machine as vm
+from vfi_jax.config.robot import load_robot
 from vfi_jax.robot import (
     forward_kinematics,
     kinematics_and_jacobians,
-    load_robot,
     random_configuration,
 )
 from vfi_jax.sim.mjcf import qpos_from_q, robot_to_mjcf

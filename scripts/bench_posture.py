@@ -27,6 +27,7 @@ from vfi_jax import devices as dev
 from vfi_jax import machine as vm
 from vfi_jax import posture as pm
 from vfi_jax import scenes
+from vfi_jax.config.robot import load_robot
 
 PAIRS = [(f, scenes.FLOOR) for f in range(6)] + [(0, scenes.WALL), (3, scenes.FAR)]
 
@@ -40,7 +41,7 @@ def batch(q0, stance, B):
 
 
 def run(sizes, repeats, dtype, linalg="auto", compact=True, restart=False, devices="auto"):
-    problem, q0, stance = scenes.wall_scene()
+    problem, q0, stance = scenes.wall_scene(load_robot())
     problem = dataclasses.replace(problem, params=dataclasses.replace(problem.params, qp_linalg=linalg,
                                                                       qp_compact=compact, qp_restart=restart))
     if dtype == "float32":

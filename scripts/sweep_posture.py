@@ -23,6 +23,7 @@ import numpy as np
 import vfi_jax  # noqa: F401
 from vfi_jax import posture as pm
 from vfi_jax import scenes
+from vfi_jax.config.robot import load_robot
 
 SWEEP = {
     "eta_d": [2.0, 4.0, 8.0],
@@ -42,7 +43,7 @@ def calls(stance):
 
 
 def evaluate(params):
-    problem, q0, stance = scenes.wall_scene(params)
+    problem, q0, stance = scenes.wall_scene(load_robot(), params)
     pairs = calls(stance)
     B = len(pairs)
     st = jax.tree.map(lambda *a: jnp.stack(a), *[p[2] for p in pairs])

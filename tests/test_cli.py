@@ -11,7 +11,7 @@ import mujoco
 import pytest
 
 from vfi_jax.cli import main
-from vfi_jax.robot import DEFAULT_ROBOT
+from vfi_jax.config.robot import DEFAULT_ROBOT
 
 CORIN = Path(str(DEFAULT_ROBOT))
 

@@ -1,4 +1,4 @@
-"""The schema validator and YAML loader (vfi_jax.config), and bad robot files: every
+"""The schema validator and YAML loader (vfi_jax.config.schema), and bad robot files: every
 problem raises ConfigError naming the file, the key path and what was expected."""
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from vfi_jax.config import (
     load_yaml,
     validate,
 )
-from vfi_jax.robot import DEFAULT_ROBOT, load_robot
+from vfi_jax.config.robot import DEFAULT_ROBOT, load_robot
 
 CORIN = Path(str(DEFAULT_ROBOT))
 
@@ -112,6 +112,35 @@ def test_containers_and_paths():
 # ----------------------------------------------------------------------------------
 # YAML loading
 # ----------------------------------------------------------------------------------
+
+
+def test_packaged_finds_configs_installed_and_from_a_checkout(monkeypatch):
+    """``packaged`` reads ``vfi_jax.configs`` where it is importable, else the repository's
+    ``configs/`` beside the package (three levels above ``vfi_jax/config/schema.py``)."""
+    from vfi_jax.config import schema
+
+    assert schema.packaged("robots", "corin.yaml").is_file()
+
+    def missing(name):
+        raise ModuleNotFoundError(name)
+
+    monkeypatch.setattr(schema.importlib.resources, "files", missing)
+    path = schema.packaged("robots", "corin.yaml")
+    assert path == Path(schema.__file__).resolve().parents[2] / "configs" / "robots" / "corin.yaml"
+    assert path.is_file()
+
+
+def test_the_config_package_is_the_ground_floor():
+    """``import vfi_jax.config`` loads the schema only: no loader, robot, posture or scenario."""
+    import subprocess
+    import sys
+
+    code = "import sys, vfi_jax.config; print(' '.join(sorted(m for m in sys.modules if m.startswith('vfi_jax'))))"
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout.split()
+    assert {"vfi_jax.config", "vfi_jax.config.schema"} <= set(out)
+    assert not {"vfi_jax.config.robot", "vfi_jax.config.planner", "vfi_jax.config.scenario", "vfi_jax.robot",
+                "vfi_jax.posture", "vfi_jax.scenario"} & set(out), out
+
 
 
 def test_yaml_numbers_anchors_and_merges(tmp_path):

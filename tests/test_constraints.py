@@ -5,20 +5,19 @@ configuration steps of eq. (18)."""
 
 from __future__ import annotations
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from vfi_jax import constraints as C
 from vfi_jax import dq
 from vfi_jax import environment as envm
+from vfi_jax.config.robot import DEFAULT_ROBOT, load_robot
 from vfi_jax.robot import (
-    DEFAULT_ROBOT,
     home_configuration,
     integrate_configuration,
     kinematics_and_jacobians,
-    load_robot,
 )
 
 ROBOT = load_robot(DEFAULT_ROBOT)

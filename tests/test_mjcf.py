@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from vfi_jax import dq
+from vfi_jax.config.robot import load_robot
 from vfi_jax.robot import (
     forward_kinematics,
     home_configuration,
-    load_robot,
     random_configuration,
 )
 from vfi_jax.sim.mjcf import q_from_qpos, qpos_from_q, robot_to_mjcf

@@ -13,10 +13,11 @@ import pytest
 from vfi_jax import environment as envm
 from vfi_jax import posture as pm
 from vfi_jax import scenes, support
+from vfi_jax.config.robot import load_robot
 from vfi_jax.robot import forward_kinematics
 
 PARAMS = pm.PostureParams()
-PROBLEM, Q0, STANCE = scenes.wall_scene(PARAMS)
+PROBLEM, Q0, STANCE = scenes.wall_scene(load_robot(), PARAMS)
 ROBOT = PROBLEM.robot
 FLOOR, WALL, FAR, WALL_Y = scenes.FLOOR, scenes.WALL, scenes.FAR, scenes.WALL_Y
 # L2 already lifted: without L1 too, the CoM at the origin lies on the R1–L3 diagonal, so

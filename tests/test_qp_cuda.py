@@ -126,9 +126,10 @@ def test_the_posture_generator_on_the_cuda_backend_reaches_the_xla_paths_stances
     statuses and stances, and about the same number of QP solves, on either backend."""
     from vfi_jax import posture as pm
     from vfi_jax import scenes
+    from vfi_jax.config.robot import load_robot
 
     def run(backend):
-        problem, q0, stance = scenes.wall_scene(pm.PostureParams(qp_backend=backend))
+        problem, q0, stance = scenes.wall_scene(load_robot(), pm.PostureParams(qp_backend=backend))
         calls = [(f, scenes.FLOOR) for f in range(6)] + [(0, scenes.WALL), (3, scenes.FAR)]
         st = jax.tree.map(lambda a: jnp.stack([a] * len(calls)), stance)
         res = pm.expand(problem, jnp.tile(q0, (len(calls), 1)), st, jnp.array([c[0] for c in calls]),

@@ -11,15 +11,14 @@ import numpy as np
 import pytest
 
 from vfi_jax import dq
+from vfi_jax.config.robot import DEFAULT_ROBOT, load_robot
 from vfi_jax.robot import (
-    DEFAULT_ROBOT,
     Kinematics,
     forward_kinematics,
     home_configuration,
     integrate_configuration,
     kinematics_and_jacobians,
     kinematics_jacobians,
-    load_robot,
     random_configuration,
 )
 

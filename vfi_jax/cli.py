@@ -18,7 +18,7 @@ EXIT_PLAN_FAILED = 1
 
 
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
-    from vfi_jax.robot import DEFAULT_ROBOT, load_robot
+    from vfi_jax.config.robot import DEFAULT_ROBOT, load_robot
     from vfi_jax.sim.mjcf import robot_to_mjcf
 
     robot = load_robot(args.robot or DEFAULT_ROBOT)

@@ -45,7 +45,8 @@ from vfi_jax import config as cfg
 from vfi_jax import environment as envm
 from vfi_jax import guide as gm
 from vfi_jax import posture as pm
-from vfi_jax.robot import Robot, forward_kinematics, home_configuration, load_robot
+from vfi_jax.config.robot import load_robot
+from vfi_jax.robot import Robot, forward_kinematics, home_configuration
 
 DEFAULT_SCENARIO = "flat_ground"
 SCENARIO_DIR = ("scenarios",)

@@ -1,7 +1,7 @@
 """Small built-in scenes for tests, benchmarks and parameter sweeps of the posture
 generator (the full scenarios of the planner live in ``configs/scenarios``).
 
-``wall_scene()``: Corin at its home posture on flat ground, a vertical wall on its left
+``wall_scene(robot)``: Corin at its home posture on flat ground, a vertical wall on its left
 (face at y = 0.36 m, normal −y), a floor patch up to 2 cm from the wall, a wall patch
 beside the left feet and a small floor patch 3 m ahead, out of reach. Guide paths move
 every foot 0.2 m forward; L1's continues onto the wall patch.
@@ -15,15 +15,15 @@ import numpy as np
 from vfi_jax import environment as envm
 from vfi_jax import guide as gm
 from vfi_jax import posture as pm
-from vfi_jax.robot import DEFAULT_ROBOT, forward_kinematics, home_configuration, load_robot
+from vfi_jax.robot import Robot, forward_kinematics, home_configuration
 
 FLOOR, WALL, FAR = 0, 1, 2
 WALL_Y = 0.36
 
 
-def wall_scene(params: pm.PostureParams | None = None, robot=None):
-    """(problem, q0 (25,), stance) of the wall scene (module docstring)."""
-    robot = robot or load_robot(DEFAULT_ROBOT)
+def wall_scene(robot: Robot, params: pm.PostureParams | None = None):
+    """(problem, q0 (25,), stance) of the wall scene (module docstring) for ``robot``
+    (Corin: ``vfi_jax.config.robot.load_robot()``); ``params`` default to ``PostureParams()``."""
     q0 = home_configuration(robot)
     feet = np.asarray(forward_kinematics(robot, q0).feet)
     faces = [
