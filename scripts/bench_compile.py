@@ -56,12 +56,14 @@ def _scalar_qmul(a, b):
 
 
 def _apply(variant: str):
-    from vfi_jax import dq, posture, robot
+    from vfi_jax import dq, robot
+    from vfi_jax.posture import generator, rows
 
     if variant in ("scalar_qmul", "scalar_qmul_unjitted"):
         dq.qmul = _scalar_qmul  # dq's own functions look it up at call time
     if variant in ("unjitted", "scalar_qmul_unjitted"):
-        posture.kinematics_and_jacobians = robot.kinematics_and_jacobians.__wrapped__
+        generator.kinematics_and_jacobians = robot.kinematics_and_jacobians.__wrapped__
+        rows.kinematics_and_jacobians = robot.kinematics_and_jacobians.__wrapped__
 
 
 def _stages(fn, args, repeats: int) -> dict:
@@ -91,13 +93,13 @@ def _kinematics_case(batch: int):
     import jax
     import jax.numpy as jnp
 
-    from vfi_jax import posture
     from vfi_jax.config.robot import load_robot
+    from vfi_jax.posture import generator
     from vfi_jax.robot import random_configuration
 
     robot = load_robot()
     q = random_configuration(robot, jax.random.PRNGKey(0), (batch,))
-    kin = jax.jit(lambda r, x: posture.kinematics_and_jacobians(r, x))
+    kin = jax.jit(lambda r, x: generator.kinematics_and_jacobians(r, x))
     return kin, (robot, jnp.asarray(q))
 
 
@@ -116,7 +118,7 @@ def _expand_case(batch: int):
     st = jax.tree.map(lambda *a: jnp.stack(a), *[c[2] for c in calls])
     args = (problem, jnp.tile(q0, (len(calls), 1)), st,
             jnp.array([c[0] for c in calls]), jnp.array([c[1] for c in calls]))
-    return pm._expand, args
+    return pm.expand_jit, args
 
 
 CASES = ("kinematics", "expand")

@@ -23,6 +23,7 @@ import numpy as np
 import vfi_jax  # noqa: F401
 from vfi_jax import posture as pm
 from vfi_jax import scenes
+from vfi_jax.config.planner import load_posture_params
 from vfi_jax.config.robot import load_robot
 
 SWEEP = {
@@ -71,7 +72,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/posture_sweep.json")
     args = ap.parse_args()
-    base = pm.load_posture_params()
+    base = load_posture_params()
     rows = []
     print(f"{'parameter':>14} {'value':>8} {'succ/8':>6} {'QP/call':>8} {'backoff':>8} {'fwd m':>7} {'U_F':>9}")
     for name, values in SWEEP.items():

@@ -7,14 +7,15 @@ import yaml
 
 from vfi_jax import posture as pm
 from vfi_jax.config import ConfigError
+from vfi_jax.config.planner import DEFAULT_PLANNER, load_posture_params
 
 
 def test_default_file_equals_the_documented_defaults():
-    assert pm.load_posture_params() == pm.PostureParams()
+    assert load_posture_params() == pm.PostureParams()
 
 
 def _write(tmp_path, mutate):
-    data = yaml.safe_load(pm.DEFAULT_PLANNER.read_text())
+    data = yaml.safe_load(DEFAULT_PLANNER.read_text())
     mutate(data)
     path = tmp_path / "planner.yaml"
     path.write_text(yaml.safe_dump(data))
@@ -42,7 +43,7 @@ def _write(tmp_path, mutate):
 def test_bad_planner_files_name_the_key(tmp_path, mutate, key, expected):
     path = _write(tmp_path, mutate)
     with pytest.raises(ConfigError) as err:
-        pm.load_posture_params(path)
+        load_posture_params(path)
     assert err.value.path == key
     assert expected in err.value.message
     assert str(path) in str(err.value)
@@ -51,7 +52,7 @@ def test_bad_planner_files_name_the_key(tmp_path, mutate, key, expected):
 def test_values_are_read(tmp_path):
     path = _write(tmp_path, lambda d: (d["posture"].update(eta_d=2.5), d["support"].update(max_normal_force=None),
                                        d["qp"].update(linalg="columns", compact=False, restart=True)))
-    p = pm.load_posture_params(path)
+    p = load_posture_params(path)
     assert p.eta_d == 2.5 and p.support.max_normal_force == float("inf") and p.qp_linalg == "columns"
     assert p.qp_compact is False and p.qp_restart is True
-    assert pm.load_posture_params(_write(tmp_path, lambda d: d["qp"].update(backend="cuda"))).qp_backend == "cuda"
+    assert load_posture_params(_write(tmp_path, lambda d: d["qp"].update(backend="cuda"))).qp_backend == "cuda"

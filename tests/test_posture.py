@@ -5,15 +5,17 @@ recomputing them from the kinematics."""
 
 from __future__ import annotations
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from vfi_jax import environment as envm
 from vfi_jax import posture as pm
 from vfi_jax import scenes, support
 from vfi_jax.config.robot import load_robot
+from vfi_jax.posture.call import prepare
+from vfi_jax.posture.stages import _capped
 from vfi_jax.robot import forward_kinematics
 
 PARAMS = pm.PostureParams()
@@ -173,7 +175,7 @@ def test_task_speed_cap_bounds_the_requested_point_velocity(rng):
     for _ in range(50):
         grad = rng.normal(size=3) * rng.uniform(1e-3, 2.0)
         e = rng.normal() * rng.uniform(1e-4, 5.0)
-        capped = float(pm._capped(jnp.asarray(e), jnp.linalg.norm(grad), v))
+        capped = float(_capped(jnp.asarray(e), jnp.linalg.norm(grad), v))
         pdot = np.linalg.lstsq(grad[None], np.array([-capped]), rcond=None)[0]
         assert np.linalg.norm(pdot) <= v * (1 + 1e-12)
         if abs(e) / np.linalg.norm(grad) <= v:
@@ -191,7 +193,8 @@ def test_constraint_margins_hold_along_a_trajectory_and_catch_a_sunk_torso(resul
     T = int(r.length)
     fn = jax.jit(jax.vmap(lambda q, s: pm.constraint_margins(PROBLEM, q, STANCE, 0, WALL, s)))
     sunk = Q0.at[6].add(-0.12)
-    m = fn(jnp.concatenate([r.trajectory[:T], sunk[None]]), jnp.concatenate([r.trajectory_stage[:T], jnp.array([pm.LIFT])]))
+    m = fn(jnp.concatenate([r.trajectory[:T], sunk[None]]),
+           jnp.concatenate([r.trajectory_stage[:T], jnp.array([pm.LIFT])]))
     assert set(m) == set(pm.ROW_GROUPS)
     for name, g in m.items():
         assert np.all(np.asarray(g)[:T] <= 1e-9), name
@@ -208,12 +211,12 @@ def test_friction_margin_shrinks_the_support_polygons_only_where_friction_holds_
 
     wall_stance = _take(results, 6).stance
     assert int(wall_stance.surface[0]) == WALL
-    prepare = jax.jit(pm._prepare)
+    prepare_jit = jax.jit(prepare)
     polys = {}
     for kappa in (1.0, 0.3):
         problem = pm.Problem(ROBOT, PROBLEM.env, PROBLEM.guide, dataclasses.replace(PARAMS, friction_margin=kappa))
         for name, stance in (("wall", wall_stance), ("flat", STANCE)):
-            polys[kappa, name] = prepare(problem, stance, jnp.asarray(3), jnp.asarray(FLOOR)).without_foi
+            polys[kappa, name] = prepare_jit(problem, stance, jnp.asarray(3), jnp.asarray(FLOOR)).without_foi
     for name in ("wall", "flat"):
         assert bool(polys[1.0, name].feasible) and bool(polys[0.3, name].feasible), name
     full, tight = polys[1.0, "wall"], polys[0.3, "wall"]

@@ -356,7 +356,7 @@ def _compiled_expand(problem, batch, example):
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     t = time.perf_counter()
-    fn = pm._expand.lower(problem, *example).compile()
+    fn = pm.expand_jit.lower(problem, *example).compile()
     _COMPILED[key] = fn
     return fn, time.perf_counter() - t
 

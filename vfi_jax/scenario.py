@@ -45,6 +45,7 @@ from vfi_jax import config as cfg
 from vfi_jax import environment as envm
 from vfi_jax import guide as gm
 from vfi_jax import posture as pm
+from vfi_jax.config.planner import POSTURE_SCHEMA, load_posture_params
 from vfi_jax.config.robot import load_robot
 from vfi_jax.robot import Robot, forward_kinematics, home_configuration
 
@@ -83,7 +84,7 @@ SCENARIO_SCHEMA = cfg.Record({
     "description": cfg.Field(cfg.Str(), ""),
     "robot": cfg.Field(cfg.Str(), "corin"),
     "planner": cfg.Field(cfg.Str(), "default"),
-    "posture": cfg.Field(pm.POSTURE_SCHEMA, {}),
+    "posture": cfg.Field(POSTURE_SCHEMA, {}),
     "friction": cfg.Field(cfg.Float(positive=True), 0.7),
     "surfaces": cfg.Table(_SURFACE, min_len=1),
     "obstacles": cfg.Field(cfg.Record({
@@ -286,8 +287,8 @@ def load_scenario(name_or_path=DEFAULT_SCENARIO) -> Scenario:
     source = str(path)
     d = cfg.load(path, SCENARIO_SCHEMA)
     robot = load_robot(_resolve(d["robot"], "robots", source, "robot"))
-    params = pm.load_posture_params(_resolve(d["planner"], "planner", source, "planner"), robot.leg_names,
-                                    overrides=d["posture"], overrides_source=source)
+    params = load_posture_params(_resolve(d["planner"], "planner", source, "planner"), robot.leg_names,
+                                 overrides=d["posture"], overrides_source=source)
     surfaces = tuple(_surface(n, s, d["friction"], source) for n, s in d["surfaces"].items())
     faces = []
     for n, b in d["obstacles"]["boxes"].items():

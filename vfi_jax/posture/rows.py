@@ -1,0 +1,148 @@
+"""The constraint rows (8)–(17) of one stage at one configuration, in named groups
+(``ROW_GROUPS``), and the non-inflated check of a configuration against them.
+
+The robot's collision primitives (points, segment endpoints, feet) meet the obstacle
+faces in (8); the feet each other in (9); the CoM the support polygon without the FOI in
+(10) (while lifting, the check uses the polygon with it instead); the stance feet keep
+their contacts in (11); the torso tilt is bounded in (14); the FOI keeps inside the target
+patch in (15) (placement, and transition once inside), behind its blocking foot in (16),
+and within the placement height of π_con in (17) (placement).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from vfi_jax import constraints as C
+from vfi_jax import dq
+from vfi_jax.environment import active_obstacles
+from vfi_jax.guide import desired_orientation
+from vfi_jax.posture.call import Call, feet_onehot, foi_distances, prepare
+from vfi_jax.posture.types import LIFT, PLACE, TRANSITION, PostureParams, Problem, Stance
+from vfi_jax.robot import POS, ROT, Robot, kinematics_and_jacobians
+from vfi_jax.support import com_margin
+
+
+def _is_foot_body(robot: Robot, body: int) -> bool:
+    return body > 0 and (body - 1) % 4 == 3  # bodies: torso, then coxa, femur, tibia, foot per leg
+
+
+def _collision_primitives(robot: Robot, kin, jac, params: PostureParams):
+    """Robot points for (8): collision points, both endpoints of every collision segment,
+    and the feet. Returns points (N, 3), Jacobians (N, 3, n), radii (N,), clearances (N,)
+    and a mask (N,). Feet use ``foot_d_safe``; a segment endpoint at its leg's foot point
+    is covered by the (larger) foot sphere and masked."""
+    non_foot = jnp.array([i for i, b in enumerate(robot.point_body) if not _is_foot_body(robot, b)], int)
+    ends = kin.segments.reshape(-1, 3)
+    seg_leg = jnp.repeat(jnp.array([max((b - 1) // 4, 0) for b in robot.segment_body], int), 2)
+    seg_rad = jnp.repeat(robot.segment_radius, 2)
+    at_foot = (jnp.sum((ends - kin.feet[seg_leg]) ** 2, -1) < 1e-18) & (seg_rad <= robot.foot_radius[seg_leg])
+    pts = jnp.concatenate([kin.points[non_foot], ends, kin.feet])
+    jps = jnp.concatenate([jac.points[non_foot], jac.segments.reshape(-1, 3, jac.segments.shape[-1]), jac.feet])
+    rad = jnp.concatenate([robot.point_radius[non_foot], seg_rad, robot.foot_radius])
+    n_body = non_foot.shape[0] + ends.shape[0]
+    dsafe = jnp.concatenate([jnp.full(n_body, params.d_safe), jnp.full(robot.n_legs, params.foot_d_safe)])
+    mask = jnp.concatenate([jnp.ones(non_foot.shape[0], bool), ~at_foot, jnp.ones(robot.n_legs, bool)])
+    return pts, jps, rad, dsafe, mask
+
+
+def configuration_limits(robot: Robot):
+    """(q_min, q_max), each (25,): ±inf for the torso coordinates, the joint limits after."""
+    free = jnp.full(7, jnp.inf, robot.joint_lower.dtype)
+    return jnp.concatenate([-free, robot.joint_lower]), jnp.concatenate([free, robot.joint_upper])
+
+
+def _x_axis(r):
+    """The torso x axis (3,) in the world, of the torso quaternion r (4,)."""
+    return dq.rotate(r, jnp.array([1.0, 0.0, 0.0], r.dtype))
+
+
+ROW_GROUPS = ("collision", "self_collision", "balance", "no_sliding", "tilt", "boundary", "blocking_foot",
+              "placement")  # the blocks of _row_blocks, in order: eqs. (8), (9), (10), (11), (14), (15), (16), (17)
+
+
+def _row_blocks(problem: Problem, call: Call, q, kin, jac, stage, inside=None):
+    """The row blocks (8)–(17) at q (25,) for ``stage``, in ``ROW_GROUPS`` order, and whether
+    the FOI is inside Π_bound (``inside`` overrides it)."""
+    p, env, robot = problem.params, problem.env, problem.robot
+    n_legs, nq = robot.n_legs, q.shape[0]
+    foi = feet_onehot(call.foot, n_legs)
+    stage = jnp.asarray(stage)
+    moving = stage >= TRANSITION
+    eta, b = p.eta_d, p.b_d
+
+    pts, J_pts, rad, dsafe, pmask = _collision_primitives(robot, kin, jac, p)
+    active = active_obstacles(env, pts) & pmask[:, None]
+    rows = [C.collision(pts, J_pts, rad, dsafe, env.obstacles, active, eta, b)]
+
+    pairs = tuple((i, j) for i in range(n_legs) for j in range(i + 1, n_legs))
+    rho = 2.0 * jnp.max(robot.foot_radius) + p.foot_clearance
+    rows.append(C.self_collision(kin.feet, jac.feet, pairs, rho, eta, b))
+
+    # (10): Π_balance = Π_without in every stage (§4.2); while lifting the FOI still
+    # carries load, so the check uses Π_with (extra check below) instead of these rows.
+    bal = C.balance(kin.com, jac.com, call.without_foi.planes, call.without_foi.mask, p.balance_margin, eta, b)
+    rows.append(bal)
+
+    in_contact = call.stance.in_contact & ~(foi & moving)
+    sliding = C.no_sliding_box if p.contact_rows == "linear" else C.no_sliding
+    rows.append(sliding(kin.feet, jac.feet, call.stance.feet, in_contact, p.r_sphere, eta, b))
+
+    r = q[ROT]
+    J_rot = jnp.zeros((4, nq), q.dtype).at[:, :4].set(jnp.eye(4, dtype=q.dtype))
+    r_des = desired_orientation(problem.guide, q[POS])
+    rows.append(C.tilt(r, J_rot, r_des, p.tilt_max, eta, p.tilt_buffer))
+
+    p_F, J_F = kin.feet[call.foot], jac.feet[call.foot]
+    bounds = env.bounds[call.surface]
+    _, d_bound, bmask = foi_distances(env, call, p_F)
+    if inside is None:
+        inside = jnp.all((d_bound <= 0.0) | ~bmask)
+    use_boundary = (stage == PLACE) | ((stage == TRANSITION) & inside)
+    rows.append(C.boundary(p_F, J_F, bounds, bmask, eta, b, use_boundary))
+
+    blocker = jnp.asarray(p.blocking)[call.foot]
+    has_blocker = (blocker >= 0) & call.stance.in_contact[jnp.clip(blocker, 0)] & moving
+    x_axis = _x_axis(r)
+    J_x = jnp.zeros((3, nq), q.dtype).at[:, :4].set(jax.jacfwd(_x_axis)(r))
+    rows.append(C.blocking_foot(p_F, J_F, call.stance.feet[jnp.clip(blocker, 0)], x_axis, J_x, eta, b, has_blocker))
+
+    place = C.placement_slab if p.contact_rows == "linear" else C.placement
+    rows.append(place(p_F, J_F, call.contact_plane, p.contact_height, eta, b, stage == PLACE))
+    return rows, inside
+
+
+def stage_rows(problem: Problem, call: Call, q, kin, jac, stage, inside=None):
+    """All rows (8)–(17) at q (25,) for ``stage``: (rows, check mask, extra check value, whether
+    the FOI is inside Π_bound). ``inside`` overrides the latter (the validity check of a
+    step keeps the boundary rows of the configuration the step started from)."""
+    p = problem.params
+    rows, inside = _row_blocks(problem, call, q, kin, jac, stage, inside)
+    lifting = jnp.asarray(stage) == LIFT
+    bal = rows[2]
+    n_bal = bal.W.shape[0]
+    check = jnp.ones(sum(r_.W.shape[0] for r_ in rows), bool)
+    start = sum(r_.W.shape[0] for r_ in rows[:2])
+    check = check.at[start:start + n_bal].set(jnp.broadcast_to(~lifting, (n_bal,)))
+    extra = jnp.where(lifting, com_margin(call.with_foi, kin.com) + p.balance_margin, -jnp.inf)
+    return C.stack(rows), check, extra, inside
+
+
+def constraint_margins(problem: Problem, q, stance: Stance, foot, surface, stage) -> dict:
+    """For inspection (notebooks/posture_call.ipynb): per group of ``ROW_GROUPS``, the
+    largest non-inflated violation g (()) of its rows at q (25,) in ``stage`` (g ≤ 0 holds; the
+    closer to 0, the closer the group is to active; units of the group's distance: m,
+    m² or rad); -inf for a group with no real rows. Pure and jittable."""
+    call = prepare(problem, stance, jnp.asarray(foot), jnp.asarray(surface))
+    kin, jac = kinematics_and_jacobians(problem.robot, q)
+    rows, _ = _row_blocks(problem, call, q, kin, jac, stage)
+    return {name: jnp.max(jnp.where(r.mask, r.violation, -jnp.inf)) for name, r in zip(ROW_GROUPS, rows)}
+
+
+def is_valid(problem, call, q, kin, jac, stage, inside=None):
+    """() bool: the non-inflated check of q (25,) for ``stage`` (tolerance 1e-12 for round-off)."""
+    rows, check, extra, _ = stage_rows(problem, call, q, kin, jac, stage, inside)
+    g = jnp.where(check & rows.mask, rows.violation, -jnp.inf)
+    lim = C.joint_limit_violation(q, *configuration_limits(problem.robot))
+    return (jnp.max(g) <= 1e-12) & (extra <= 1e-12) & (lim <= 1e-12)
