@@ -37,6 +37,7 @@ from mujoco import mjx
 
 from vfi_jax import machine as vm
 from vfi_jax import scenario as scm
+from vfi_jax.config.scenario import load_scenario
 from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 from vfi_jax.sim.validate import qpos_of
 
@@ -110,7 +111,7 @@ def main(argv=None) -> int:
         Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
     print(f"{'scenario':14s} {'engine':10s} {'B':>6s} {'compile s':>9s} {'steps/s':>11s} {'vs C':>7s} {'torso Δ (m)':>11s}")
     for name in args.scenarios:
-        sc = scm.load_scenario(name)
+        sc = load_scenario(name)
         xml = scene_to_mjcf(sc, sim)
         model = mujoco.MjModel.from_xml_string(xml)
         qpos0 = qpos_of(scm.start_configuration(sc, 0)[None])[0]

@@ -42,10 +42,10 @@ def flat(tmp_path_factory, worker_id):
     from filelock import FileLock
 
     from vfi_jax import io as pio
-    from vfi_jax import scenario as scm
+    from vfi_jax.config.scenario import load_scenario
     from vfi_jax.planner import plan
 
-    sc = scm.load_scenario("flat_ground")
+    sc = load_scenario("flat_ground")
     shared = tmp_path_factory.getbasetemp()
     if worker_id != "master":  # each worker's base folder lies in the run's own folder
         shared = shared.parent

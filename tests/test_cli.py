@@ -92,7 +92,7 @@ def test_plan_bad_input(tmp_path, capsys, argv, words):
     """Bad scenarios exit 2 with the file and key named, and write nothing."""
     import yaml
 
-    from vfi_jax.scenario import _resolve
+    from vfi_jax.config.scenario import _resolve
 
     flat = yaml.safe_load(_resolve("flat_ground", "scenarios").read_text())
     bad = dict(flat, planner=3)
@@ -109,7 +109,7 @@ def test_plan_bad_input(tmp_path, capsys, argv, words):
 
 
 def test_scenarios_lists_the_builtins(capsys):
-    from vfi_jax.scenario import builtin_scenarios
+    from vfi_jax.config.scenario import builtin_scenarios
 
     assert main(["scenarios"]) == 0
     text = capsys.readouterr().out

@@ -19,6 +19,7 @@ from conftest import contact_wrench_matrix
 from vfi_jax import cli
 from vfi_jax import io as pio
 from vfi_jax import scenario as scm
+from vfi_jax.config import scenario as scfg
 from vfi_jax.environment import boundary_planes
 from vfi_jax.planner import Move, PlanStatus, plan
 
@@ -201,7 +202,7 @@ def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
     budget (read from the YAML) ends it after the first layer: one step, CALL_LIMIT."""
     import yaml
 
-    d = yaml.safe_load(scm._resolve("flat_ground", "scenarios").read_text())
+    d = yaml.safe_load(scfg._resolve("flat_ground", "scenarios").read_text())
     d["goal"]["torso"] = [3.0, 0.0, 0.0997]  # beyond the floor's end
     d["search"].update(max_steps=2, max_posture_calls=1)
     path = tmp_path / "far.yaml"
@@ -244,7 +245,7 @@ def test_balance_term_is_the_weighted_distance_of_the_com_outside_the_other_feet
     from vfi_jax.robot import forward_kinematics
     from vfi_jax.sim.validate import balance_margin
 
-    sc = scm.with_search(scm.load_scenario("flat_ground"), balance_weight=2.0)
+    sc = scm.with_search(scfg.load_scenario("flat_ground"), balance_weight=2.0)
     q0 = np.asarray(scm.start_configuration(sc, 0))
     stance = pl._stance_np(scm.start_stance(sc, q0))
     nodes = []
@@ -276,7 +277,7 @@ def wall():
     seed 3, the shortest of the five measured (8 steps, docs/planner_results.md), with at
     most 16 steps. (A goal of 0.2 m, used before the shifting stage, is now reached with
     every foot still on the floor.)"""
-    sc = scm.load_scenario("wall_walking")
+    sc = scfg.load_scenario("wall_walking")
     return sc, plan(sc, seed=3, max_steps=16)
 
 
@@ -293,7 +294,7 @@ def test_backing_up_gets_wall_walking_seed_4_out_of_its_dead_ends():
     """wall_walking seed 4 runs into dead ends (no branch lowers the potential) three
     times on its way (docs/planner_results.md): each time the rule backs up, and the plan
     still reaches the goal, self-consistent."""
-    sc = scm.load_scenario("wall_walking")
+    sc = scfg.load_scenario("wall_walking")
     p = plan(sc, seed=4)
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
     backups = np.flatnonzero(p.move == Move.BACKUP)
@@ -310,7 +311,7 @@ def test_backing_up_gets_the_robot_out_of_the_dead_end_scenario():
     stops at the dead end, NO_PROGRESS with R3 never moved and the torso short of the goal;
     with the rule it moves on through non-progress moves, and R3 steps after them; it
     reaches the goal, self-consistent."""
-    sc = scm.load_scenario("dead_end")
+    sc = scfg.load_scenario("dead_end")
     greedy = plan(sc, seed=0, max_backups=0)
     assert greedy.status == PlanStatus.NO_PROGRESS, greedy.meta["status"]
     assert np.all(greedy.move == Move.PROGRESS)
@@ -331,7 +332,7 @@ def test_gap_crossing_seed_0_reaches_the_goal():
     """Regression: with the QP's shifted retries returning their last iterate, every first
     call of this plan failed TAU_MIN and it ended DEAD_END at its start (docs/qp.md,
     "The retries are speculative"); it reaches the goal, self-consistent."""
-    sc = scm.load_scenario("gap_crossing")
+    sc = scfg.load_scenario("gap_crossing")
     p = plan(sc, seed=0)
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
     check_plan(sc, p)
@@ -340,11 +341,11 @@ def test_gap_crossing_seed_0_reaches_the_goal():
 def _chimney_walking_on_edges(tmp_path):
     """chimney_walking as it was before its guide.patch_margin (0.03 m): the generated foot
     guides on the walls' bottom edge and floor_end's edge."""
-    d = yaml.safe_load(scm._resolve("chimney_walking", "scenarios").read_text())
+    d = yaml.safe_load(scfg._resolve("chimney_walking", "scenarios").read_text())
     assert d["guide"].pop("patch_margin") > 0
     path = tmp_path / "chimney_walking.yaml"
     path.write_text(yaml.safe_dump(d))
-    return scm.load_scenario(path)
+    return scfg.load_scenario(path)
 
 
 @pytest.mark.slow  # ~5 min on 2 cores (25 steps; passed locally in 318 s)
@@ -353,7 +354,7 @@ def test_chimney_walking_seed_3_places_its_rear_feet_off_the_walls_edge():
     from 0.03) R3 could be lifted but not placed there, and seed 3 walked to and fro until
     its step limit (120 steps, docs/planner_results.md); with them 3 cm inside
     (``guide.patch_margin``) it reaches the goal, self-consistent."""
-    sc = scm.load_scenario("chimney_walking")
+    sc = scfg.load_scenario("chimney_walking")
     p = plan(sc, seed=3)
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]
     check_plan(sc, p)
@@ -382,7 +383,7 @@ def test_paced_waypoint_handover_takes_chimney_walking_seed_1_past_its_parked_fr
     feet 1 cm before their guides' interior waypoint at x = 1.05, and timed out after 103
     (docs/planner_results.md); with the paced hand-over (posture.waypoint_handover) it
     reaches the goal, the front feet past that waypoint, self-consistent."""
-    sc = scm.load_scenario("chimney_walking")
+    sc = scfg.load_scenario("chimney_walking")
     assert sc.params.waypoint_handover > 0
     p = plan(sc, seed=1)
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]

@@ -10,10 +10,12 @@ import yaml
 
 from vfi_jax import config as cfg
 from vfi_jax import scenario as scm
+from vfi_jax.config import scenario as scfg
 from vfi_jax.environment import boundary_planes
 from vfi_jax.robot import forward_kinematics
 
-EXPECTED = {"flat_ground", "chimney_walking", "wall_walking", "chimney_climbing", "stepping_stones", "gap_crossing", "dead_end"}
+EXPECTED = {"flat_ground", "chimney_walking", "wall_walking", "chimney_climbing", "stepping_stones", "gap_crossing",
+            "dead_end"}
 
 
 def _on_a_surface(sc, p, radius, tol):
@@ -29,12 +31,12 @@ def _on_a_surface(sc, p, radius, tol):
 
 
 def test_builtin_list():
-    assert set(scm.builtin_scenarios()) == EXPECTED
+    assert set(scfg.builtin_scenarios()) == EXPECTED
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_builtin_scenario_is_consistent(name):
-    sc = scm.load_scenario(name)
+    sc = scfg.load_scenario(name)
     assert sc.name == name and sc.description
     r = float(sc.robot.foot_radius[0])
     for seed in range(5):
@@ -51,7 +53,7 @@ def test_builtin_scenario_is_consistent(name):
 
 
 def test_start_draws_are_reproducible():
-    sc = scm.load_scenario("flat_ground")
+    sc = scfg.load_scenario("flat_ground")
     a, b, c = (scm.start_configuration(sc, s) for s in (3, 3, 4))
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(a, c)
@@ -61,7 +63,7 @@ def test_start_draws_are_reproducible():
 
 
 def test_wall_walking_guides_left_feet_onto_the_wall():
-    sc = scm.load_scenario("wall_walking")
+    sc = scfg.load_scenario("wall_walking")
     wall = sc.surface_names.index("wall")
     end = np.asarray(sc.guide.feet[0])[int(sc.guide.n_feet_waypoints[0]) - 1]
     s = sc.surfaces[wall]
@@ -71,9 +73,9 @@ def test_wall_walking_guides_left_feet_onto_the_wall():
 def test_generated_foot_guides_climb_with_the_torso():
     # chimney_climbing's torso guide rises 0.3 m: every foot's last waypoint is on a wall,
     # at the goal torso height plus the foot's home height below the torso (not on the floor)
-    sc = scm.load_scenario("chimney_climbing")
+    sc = scfg.load_scenario("chimney_climbing")
     torso_end = np.asarray(sc.guide.torso)[int(sc.guide.n_torso_waypoints) - 1]
-    home_dz = float(scm._home_feet(sc.robot)[0, 2])
+    home_dz = float(scfg._home_feet(sc.robot)[0, 2])
     walls = [sc.surface_names.index(n) for n in ("wall_left", "wall_right")]
     for f in range(6):
         end = np.asarray(sc.guide.feet[f])[int(sc.guide.n_feet_waypoints[f]) - 1]
@@ -94,11 +96,11 @@ def _inside_by(sc, p, radius):
 def test_patch_margin_keeps_generated_foot_waypoints_inside_their_patches(tmp_path):
     # chimney_walking's generated guides run along the bottom edge of the walls and end at
     # floor_end's edge; with guide.patch_margin m every generated waypoint lies ≥ m inside
-    d = yaml.safe_load(scm._resolve("chimney_walking", "scenarios").read_text())
+    d = yaml.safe_load(scfg._resolve("chimney_walking", "scenarios").read_text())
     d["guide"].pop("patch_margin", None)  # the scenario's own is 0.03
-    plain = scm.load_scenario(_write(tmp_path, d, "plain.yaml"))
+    plain = scfg.load_scenario(_write(tmp_path, d, "plain.yaml"))
     d["guide"]["patch_margin"] = 0.03
-    inset = scm.load_scenario(_write(tmp_path, d, "inset.yaml"))
+    inset = scfg.load_scenario(_write(tmp_path, d, "inset.yaml"))
     r = float(plain.robot.foot_radius[0])
     nf = np.asarray(plain.guide.n_feet_waypoints)
     margins = {name: np.array([_inside_by(sc, p, r) for f in range(6) for p in np.asarray(sc.guide.feet[f])[: nf[f]]])
@@ -121,7 +123,7 @@ def _write(tmp_path, data, name="s.yaml"):
 
 
 def _flat():
-    return yaml.safe_load(scm._resolve("flat_ground", "scenarios").read_text())
+    return yaml.safe_load(scfg._resolve("flat_ground", "scenarios").read_text())
 
 
 @pytest.mark.parametrize(
@@ -151,7 +153,7 @@ def test_bad_scenarios(tmp_path, mutate, key, words):
     d = _flat()
     mutate(d)
     with pytest.raises(cfg.ConfigError) as err:
-        scm.load_scenario(_write(tmp_path, d))
+        scfg.load_scenario(_write(tmp_path, d))
     assert err.value.path == key, err.value
     assert words in str(err.value)
 
@@ -159,8 +161,8 @@ def test_bad_scenarios(tmp_path, mutate, key, words):
 def test_a_scenario_posture_section_overrides_its_planner_file(tmp_path):
     d = _flat()
     d["posture"] = {"balance_margin": 0.02, "blocking": {"L2": None}}
-    sc = scm.load_scenario(_write(tmp_path, d))
-    base = scm.load_scenario("flat_ground").params
+    sc = scfg.load_scenario(_write(tmp_path, d))
+    base = scfg.load_scenario("flat_ground").params
     assert base.balance_margin == 0.005 and sc.params.balance_margin == 0.02
     # a table replaces the file's whole: only the legs it names keep a blocking foot
     assert base.blocking[1] == 0 and sc.params.blocking == (-1,) * 6
@@ -169,7 +171,7 @@ def test_a_scenario_posture_section_overrides_its_planner_file(tmp_path):
 
 
 def test_with_params_changes_the_problem_the_posture_generator_gets():
-    sc = scm.load_scenario("flat_ground")
+    sc = scfg.load_scenario("flat_ground")
     other = scm.with_params(sc, qp_backend="pallas", balance_margin=0.02)
     assert other.params.qp_backend == "pallas" and other.problem.params == other.params
     assert other.params.balance_margin == 0.02 and other.problem.env is sc.problem.env
@@ -178,4 +180,5 @@ def test_with_params_changes_the_problem_the_posture_generator_gets():
 
 def test_unknown_builtin_name():
     with pytest.raises(cfg.ConfigError, match="unknown scenario 'moon_walk'.*flat_ground"):
-        scm.load_scenario("moon_walk")
+        scfg.load_scenario("moon_walk")
+

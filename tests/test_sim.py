@@ -19,6 +19,7 @@ from vfi_jax import cli
 from vfi_jax import environment as envm
 from vfi_jax import io as pio
 from vfi_jax import scenario as scm
+from vfi_jax.config import scenario as scfg
 from vfi_jax.sim.report import validate_plan
 from vfi_jax.sim.scene import load_sim_config, obstacle_solids, scene_to_mjcf
 from vfi_jax.sim.control import distribute_wrench
@@ -45,9 +46,9 @@ def _check(report, name):
 # --- scenes -------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", scm.builtin_scenarios())
+@pytest.mark.parametrize("name", scfg.builtin_scenarios())
 def test_every_scenario_exports_a_scene_whose_start_touches_without_penetrating(name, sim):
-    sc = scm.load_scenario(name)
+    sc = scfg.load_scenario(name)
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
     assert model.nu == 18 and model.nq == 25
     for s, sname in zip(sc.surfaces, sc.surface_names):

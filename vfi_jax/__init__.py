@@ -20,7 +20,7 @@ __version__ = "0.1.0"
 
 _LAZY = {"plan": ("vfi_jax.planner", "plan"), "Plan": ("vfi_jax.planner", "Plan"),
          "load_plan": ("vfi_jax.io", "load_plan"), "save_plan": ("vfi_jax.io", "save_plan"),
-         "load_scenario": ("vfi_jax.scenario", "load_scenario")}
+         "load_scenario": ("vfi_jax.config.scenario", "load_scenario")}
 
 
 def __getattr__(name):  # the library API, imported on first use (keeps `import vfi_jax` light)

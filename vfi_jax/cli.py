@@ -29,7 +29,7 @@ def _cmd_export_mjcf(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_scene(args: argparse.Namespace) -> int:
-    from vfi_jax.scenario import load_scenario
+    from vfi_jax.config.scenario import load_scenario
     from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 
     sc = load_scenario(args.scenario)
@@ -65,7 +65,7 @@ def _load_plan_arg(path):
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from vfi_jax.scenario import load_scenario
+    from vfi_jax.config.scenario import load_scenario
     from vfi_jax.sim.report import validate_plan, write_report
     from vfi_jax.sim.scene import load_sim_config
 
@@ -83,7 +83,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from vfi_jax.scenario import load_scenario
+    from vfi_jax.config.scenario import load_scenario
     from vfi_jax.sim.report import plan_scenario
     from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 
@@ -108,7 +108,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from vfi_jax.scenario import builtin_scenarios, load_scenario
+    from vfi_jax.config.scenario import builtin_scenarios, load_scenario
 
     for name in builtin_scenarios():
         sc = load_scenario(name)
@@ -146,7 +146,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from vfi_jax.io import save_plan
     from vfi_jax.plot import plot_plan
     from vfi_jax.planner import plan
-    from vfi_jax.scenario import load_scenario
+    from vfi_jax.config.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     out = Path(args.out)

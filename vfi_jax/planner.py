@@ -53,6 +53,7 @@ import numpy as np
 from vfi_jax import machine
 from vfi_jax import posture as pm
 from vfi_jax import scenario as scm
+from vfi_jax.config.scenario import load_scenario
 from vfi_jax.support import com_margin, support_polygons
 
 
@@ -534,7 +535,7 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
     drawn with ``seed``. ``horizon`` and other ``SearchSettings`` fields given as keywords override the scenario's.
     ``progress(info: dict)`` is called after every executed step. Returns a :class:`Plan`
     (its ``status`` says how it ended; planning never raises on failure to plan)."""
-    sc = scenario if isinstance(scenario, scm.Scenario) else scm.load_scenario(scenario)
+    sc = scenario if isinstance(scenario, scm.Scenario) else load_scenario(scenario)
     if horizon is not None:
         overrides["horizon"] = horizon
     if overrides:

@@ -1,129 +1,54 @@
-"""Planning scenarios: a YAML file (``configs/scenarios/*.yaml``) → a validated
-:class:`Scenario` (environment, guide path, start distribution, goal, search settings).
-
-A scenario file (full reference: docs/scenarios.md)::
-
-    name: flat_ground
-    description: ...
-    robot: corin                 # built-in robot (configs/robots/NAME.yaml) or a path
-    planner: default             # built-in planner config (configs/planner/NAME.yaml) or a path
-    friction: 0.7                # μ of every surface that gives none
-    surfaces:                    # contact patches (rectangles or convex polygons)
-      floor: {centre: [0.4, 0, 0], normal: [0, 0, 1], u_axis: [1, 0, 0], half_extents: [0.8, 0.5]}
-    obstacles:                   # boxes [lower, upper] and single faces (half-spaces)
-      boxes: {}
-      faces: {}
-    start: {xy: [0, 0], yaw: 0, std: {xy: 0.01, yaw: 0.02}}
-    goal: {torso: [0.3, 0, 0.1], tolerance: 0.05}   # horizontal; height_tolerance: optional
-    guide: {torso: [[0, 0, 0.1], [0.3, 0, 0.1]]}   # feet: generated unless given
-    search: {horizon: 1, max_steps: 60, ...}
+"""Planning scenarios as values: the :class:`Scenario` (environment, guide path, start
+distribution, goal, search settings) and :class:`SearchSettings`, and the functions on a
+loaded scenario. No YAML: a scenario file becomes a ``Scenario`` in
+``vfi_jax.config.scenario`` (``load_scenario``; the file format: docs/scenarios.md).
 
 Conventions: metres, radians; the start places Corin's home posture (torso level, every
 foot sphere touching z = 0) at (x, y, yaw) drawn from a normal distribution with the given
 standard deviations and ``numpy.random.default_rng(seed)`` — the same seed gives the same
-start. Every start foot must rest on a contact surface (within ``contact_height`` of its
-plane, inside its boundary), else the scenario is rejected with a ``ConfigError``.
+start (:func:`start_configuration`). Every start foot must rest on a contact surface
+(within ``contact_height`` of its plane, inside its boundary), else :func:`start_stance`
+raises a ``ConfigError`` (the loader checks the mean start).
 
-Generated foot guides: at each torso waypoint the home foot position is carried along
-with the torso pose and projected onto the nearest contact patch (its closest point, one
-foot radius off the surface along the normal). So a foot whose floor ends beside a wall is
-guided onto the wall — the design of the wall scenarios. With ``guide.patch_margin`` m > 0
-the point is the closest one at least m inside the patch's boundary (default 0: on the
-boundary where the home position lies beyond it).
+``MAX_HORIZON`` is the deepest RHCP search (horizon plus deepening layers): the one place
+the bound is written.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
 
-from vfi_jax import config as cfg
 from vfi_jax import environment as envm
 from vfi_jax import guide as gm
 from vfi_jax import posture as pm
-from vfi_jax.config.planner import POSTURE_SCHEMA, load_posture_params
-from vfi_jax.config.robot import load_robot
+from vfi_jax.config import ConfigError
 from vfi_jax.robot import Robot, forward_kinematics, home_configuration
 
-DEFAULT_SCENARIO = "flat_ground"
-SCENARIO_DIR = ("scenarios",)
+MAX_HORIZON = 4  # the deepest search: horizon k ∈ 1 … MAX_HORIZON, horizon + deepening ≤ MAX_HORIZON
 
-_V3 = cfg.Vector(3)
-_SURFACE = cfg.Record({
-    "centre": cfg.Field(_V3, None), "normal": _V3, "u_axis": cfg.Field(_V3, None),
-    "half_extents": cfg.Field(cfg.Vector(2, positive=True), None),
-    "vertices": cfg.Field(cfg.Array((None, 3)), None),
-    "friction": cfg.Field(cfg.Float(positive=True), None),
-})
-_PLANE = cfg.Record({"normal": _V3, "point": _V3})
-_FACE = cfg.Record({"normal": _V3, "point": _V3, "activation": cfg.Field(cfg.List(_PLANE), ())})
-_BOX = cfg.Record({"lower": _V3, "upper": _V3})
 # the node an RHCP branch is scored by: its horizon leaf (the paper's rule) or its best node
 # at any depth, goal nodes first (planner.search; docs/planner.md)
 SEARCH_TARGETS = ("horizon", "tree")
-_SEARCH_FIELDS = {
-    "horizon": cfg.Field(cfg.Int(min=1), 1),
-    "max_steps": cfg.Field(cfg.Int(min=1), 80),
-    "timeout_s": cfg.Field(cfg.Float(positive=True), 1800.0),
-    "max_posture_calls": cfg.Field(cfg.Nullable(cfg.Int(min=1)), None),
-    "reach": cfg.Field(cfg.Float(positive=True), 0.3),
-    "progress_tol": cfg.Field(cfg.Float(min=0.0), 0.005),
-    "torso_weight": cfg.Field(cfg.Float(min=0.0), 2.0),
-    "max_backups": cfg.Field(cfg.Int(min=0), 8),
-    "deepening": cfg.Field(cfg.Int(min=0), 0),
-    "target": cfg.Field(cfg.Str(choices=SEARCH_TARGETS), "horizon"),
-    "balance_weight": cfg.Field(cfg.Float(min=0.0), 0.0),
-    "batch_size": cfg.Field(cfg.Int(min=1), 8),
-}
-SCENARIO_SCHEMA = cfg.Record({
-    "name": cfg.Str(),
-    "description": cfg.Field(cfg.Str(), ""),
-    "robot": cfg.Field(cfg.Str(), "corin"),
-    "planner": cfg.Field(cfg.Str(), "default"),
-    "posture": cfg.Field(POSTURE_SCHEMA, {}),
-    "friction": cfg.Field(cfg.Float(positive=True), 0.7),
-    "surfaces": cfg.Table(_SURFACE, min_len=1),
-    "obstacles": cfg.Field(cfg.Record({
-        "boxes": cfg.Field(cfg.Table(_BOX), {}), "faces": cfg.Field(cfg.Table(_FACE), {}),
-    }), {"boxes": {}, "faces": {}}),
-    "start": cfg.Record({
-        "xy": cfg.Field(cfg.Vector(2), np.zeros(2)),
-        "yaw": cfg.Field(cfg.Float(), 0.0),
-        "std": cfg.Field(cfg.Record({
-            "xy": cfg.Field(cfg.Float(min=0.0), 0.0), "yaw": cfg.Field(cfg.Float(min=0.0), 0.0),
-        }), {"xy": 0.0, "yaw": 0.0}),
-    }),
-    "goal": cfg.Record({
-        "torso": _V3, "tolerance": cfg.Field(cfg.Float(positive=True), 0.05),
-        "height_tolerance": cfg.Field(cfg.Nullable(cfg.Float(positive=True)), None),
-    }),
-    "guide": cfg.Record({
-        "torso": cfg.Array((None, 3)),
-        "yaw": cfg.Field(cfg.Nullable(cfg.Array((None,))), None),
-        "feet": cfg.Field(cfg.Nullable(cfg.Table(cfg.Array((None, 3)))), None),
-        "patch_margin": cfg.Field(cfg.Float(min=0.0), 0.0),
-    }),
-    "search": cfg.Field(cfg.Record(_SEARCH_FIELDS), {k: f.default for k, f in _SEARCH_FIELDS.items()}),
-})
 
 
 @dataclass(frozen=True)
 class SearchSettings:
     """RHCP settings (``search:`` of a scenario; docs/planner.md).
 
-    horizon: depth k of the local search (1–4). max_steps: executed steps before giving
-    up. timeout_s: wall-clock limit (s) on planning, compile time excluded.
+    horizon: depth k of the local search (1 to ``MAX_HORIZON``). max_steps: executed steps
+    before giving up. timeout_s: wall-clock limit (s) on planning, compile time excluded.
     max_posture_calls: posture calls before giving up (None: no limit; checked between
     layers). reach: a (foot, surface) pair is expanded only if
     the patch is within this distance of the foot (m). progress_tol: a branch counts as
     progress if it lowers the potential by at least this (m). torso_weight: weight of the
     torso's remaining path length in the potential. max_backups: backing-up moves allowed
     in a row before the plan fails. deepening: layers searched beyond the horizon where
-    no branch to the horizon makes progress (0: none; never deeper than 4 layers in all).
+    no branch to the horizon makes progress (0: none; never deeper than ``MAX_HORIZON``
+    layers in all).
     target: the node a branch is scored by, ``"horizon"`` (its leaf, the paper's rule)
     or ``"tree"`` (its lowest-Φ node at any depth; a goal node first, the shallowest).
     balance_weight: w_b of Φ's term w_b · (how far, m, the witness CoM lies outside the
@@ -172,40 +97,9 @@ class Scenario:
     problem: pm.Problem = field(repr=False, default=None)
 
 
-def builtin_scenarios() -> list[str]:
-    """Names of the scenarios shipped in ``configs/scenarios``."""
-    root = cfg.packaged(*SCENARIO_DIR)
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
-
-
-def _resolve(name_or_path, kind: str, source: str | None = None, key: str = ""):
-    """A built-in config name (``configs/<kind>/<name>.yaml``) or a path; an unknown name
-    raises ``ConfigError`` naming ``source`` and ``key`` (where the name was given)."""
-    s = str(name_or_path)
-    if s.endswith((".yaml", ".yml")) or "/" in s or Path(s).exists():
-        return Path(s)
-    path = cfg.packaged(kind, s + ".yaml")
-    if not path.is_file():
-        known = sorted(p.name[:-5] for p in cfg.packaged(kind).iterdir() if p.name.endswith(".yaml"))
-        raise cfg.ConfigError(source or s, key, f"unknown {kind.rstrip('s')} {s!r} (built-in: {', '.join(known)})")
-    return path
-
-
 def yaw_quaternion(yaw):
+    """Unit quaternion (4,) of a rotation by ``yaw`` (rad, a scalar) about the world z."""
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-
-
-def _surface(name, d, default_mu, source):
-    mu = d["friction"] if d["friction"] is not None else default_mu
-    try:
-        if d["vertices"] is not None:
-            return envm.Surface(envm._unit(d["normal"], name), d["vertices"], mu, name)
-        if d["centre"] is None or d["half_extents"] is None:
-            raise ValueError("expected either vertices, or centre and half_extents")
-        u = d["u_axis"] if d["u_axis"] is not None else np.array([1.0, 0, 0])
-        return envm.rectangle_surface(d["centre"], d["normal"], u, d["half_extents"], mu, name)
-    except ValueError as err:
-        raise cfg.ConfigError(source, f"surfaces.{name}", str(err)) from None
 
 
 def _inside_patch(x, surf: envm.Surface, tol: float = 0.0) -> bool:
@@ -231,8 +125,8 @@ def _closest_on_patch(p, surf: envm.Surface):
 
 
 def foot_on_nearest_surface(p, surfaces, radius, inset=None):
-    """(foot centre, surface index): p projected onto the nearest patch, one foot radius
-    off it along its normal. ``inset``: the patches shrunk by a margin
+    """(foot centre (3,), surface index): p (3,) projected onto the nearest patch, one foot
+    radius (m) off it along its normal. ``inset``: the patches shrunk by a margin
     (``environment.inset_surface``), same order; the nearest patch is chosen as before,
     and p is projected onto its shrunk copy."""
     cands = [_closest_on_patch(p, s) for s in surfaces]
@@ -241,88 +135,8 @@ def foot_on_nearest_surface(p, surfaces, radius, inset=None):
     return c + radius * surfaces[k].normal, k
 
 
-def _home_feet(robot):
-    """Home foot centres in the torso frame (6, 3), the torso at the origin."""
-    q = np.asarray(home_configuration(robot))
-    feet = np.asarray(forward_kinematics(robot, q).feet)
-    return feet - q[4:7]
-
-
-def _guide(d, robot, surfaces, leg_names, source):
-    torso = np.asarray(d["torso"])
-    if torso.shape[0] < 1:
-        raise cfg.ConfigError(source, "guide.torso", "expected at least one waypoint")
-    yaw = np.zeros(len(torso)) if d["yaw"] is None else np.asarray(d["yaw"])
-    if yaw.shape[0] != torso.shape[0]:
-        raise cfg.ConfigError(source, "guide.yaw", f"expected {len(torso)} angles (one per torso waypoint), got {yaw.shape[0]}")
-    rot = np.stack([yaw_quaternion(y) for y in yaw])  # desired torso orientations (14)
-    given = d["feet"] or {}
-    for name in given:
-        if name not in leg_names:
-            raise cfg.ConfigError(source, f"guide.feet.{name}", f"unknown leg (legs: {', '.join(leg_names)})")
-    home = _home_feet(robot)
-    radius = np.asarray(robot.foot_radius)
-    try:
-        inset = [envm.inset_surface(sf, d["patch_margin"]) for sf in surfaces]
-    except ValueError as err:
-        raise cfg.ConfigError(source, "guide.patch_margin", str(err)) from None
-    feet = []
-    for i, name in enumerate(leg_names):
-        if name in given:
-            feet.append(np.asarray(given[name]))
-            continue
-        pts = []
-        for t, y in zip(torso, yaw):
-            c, s_ = np.cos(y), np.sin(y)  # the home offset turned by the waypoint's yaw
-            p = t + np.array([c * home[i, 0] - s_ * home[i, 1], s_ * home[i, 0] + c * home[i, 1], home[i, 2]])
-            pts.append(foot_on_nearest_surface(p, surfaces, radius[i], inset)[0])
-        feet.append(np.stack(pts))
-    return gm.make_guide(feet, torso, rot)
-
-
-def load_scenario(name_or_path=DEFAULT_SCENARIO) -> Scenario:
-    """Read and validate a scenario (a built-in name or a YAML path); raises ``ConfigError``
-    naming the file and key on any problem, ``OSError`` if a file cannot be read."""
-    path = _resolve(name_or_path, "scenarios")
-    source = str(path)
-    d = cfg.load(path, SCENARIO_SCHEMA)
-    robot = load_robot(_resolve(d["robot"], "robots", source, "robot"))
-    params = load_posture_params(_resolve(d["planner"], "planner", source, "planner"), robot.leg_names,
-                                 overrides=d["posture"], overrides_source=source)
-    surfaces = tuple(_surface(n, s, d["friction"], source) for n, s in d["surfaces"].items())
-    faces = []
-    for n, b in d["obstacles"]["boxes"].items():
-        if np.any(b["upper"] <= b["lower"]):
-            raise cfg.ConfigError(source, f"obstacles.boxes.{n}", "expected upper > lower in every coordinate")
-        faces += envm.box_obstacle(b["lower"], b["upper"], n)
-    for n, f in d["obstacles"]["faces"].items():
-        try:
-            act = tuple((envm._unit(a["normal"], n), a["point"]) for a in f["activation"])
-            faces.append(envm.Face(envm._unit(f["normal"], n), f["point"], act, n))
-        except ValueError as err:
-            raise cfg.ConfigError(source, f"obstacles.faces.{n}", str(err)) from None
-    try:
-        env = envm.make_environment(faces, surfaces)
-    except ValueError as err:
-        raise cfg.ConfigError(source, "surfaces", str(err)) from None
-    search = SearchSettings(**d["search"])
-    if search.horizon > 4:
-        raise cfg.ConfigError(source, "search.horizon", f"expected 1–4, got {search.horizon}")
-    guide = _guide(d["guide"], robot, surfaces, robot.leg_names, source)
-    sc = Scenario(
-        name=d["name"], description=d["description"].strip(), source=source, robot=robot, params=params,
-        surfaces=surfaces, faces=tuple(faces), surface_names=tuple(d["surfaces"]), env=env, guide=guide,
-        start_xy=d["start"]["xy"], start_yaw=d["start"]["yaw"], start_std_xy=d["start"]["std"]["xy"],
-        start_std_yaw=d["start"]["std"]["yaw"], goal=d["goal"]["torso"], goal_tolerance=d["goal"]["tolerance"],
-        goal_height_tolerance=d["goal"]["height_tolerance"],
-        search=search, friction=d["friction"],
-    )
-    sc = _with_problem(sc)
-    start_stance(sc, start_configuration(sc, seed=None))  # the mean start must be valid
-    return sc
-
-
-def _with_problem(sc: Scenario) -> Scenario:
+def with_problem(sc: Scenario) -> Scenario:
+    """``sc`` with its ``problem`` (robot, environment, guide, parameters) built from its fields."""
     return dataclasses.replace(sc, problem=pm.Problem(sc.robot, sc.env, sc.guide, sc.params))
 
 
@@ -341,7 +155,7 @@ def start_configuration(sc: Scenario, seed: int | None) -> np.ndarray:
 
 
 def start_stance(sc: Scenario, q) -> pm.Stance:
-    """The stance of start configuration q: each foot on the surface it rests on.
+    """The stance (feet (6, 3), ...) of start configuration q (25,): each foot on the surface it rests on.
     Raises ``ConfigError`` (field ``start``) if a foot rests on none."""
     feet = np.asarray(forward_kinematics(sc.robot, jnp.asarray(q)).feet)
     radius = np.asarray(sc.robot.foot_radius)
@@ -356,7 +170,7 @@ def start_stance(sc: Scenario, q) -> pm.Stance:
                 found = (p - d * s.normal, s.normal, k)
                 break
         if found is None:
-            raise cfg.ConfigError(
+            raise ConfigError(
                 sc.source, "start",
                 f"foot {sc.robot.leg_names[i]} at {np.round(p, 4).tolist()} rests on no contact surface "
                 f"(within {tol} m of a surface plane and inside its boundary)",
@@ -377,5 +191,5 @@ def with_search(sc: Scenario, **changes) -> Scenario:
 
 def with_params(sc: Scenario, **changes) -> Scenario:
     """A copy of ``sc`` with posture-generator parameters changed (e.g. ``qp_backend="cuda"``)."""
-    return _with_problem(dataclasses.replace(sc, params=dataclasses.replace(sc.params, **changes)))
+    return with_problem(dataclasses.replace(sc, params=dataclasses.replace(sc.params, **changes)))
 

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from vfi_jax import io as pio
-from vfi_jax import scenario as scm
+from vfi_jax.config.scenario import load_scenario
 from vfi_jax.sim.replay import replay_checks
 from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 from vfi_jax.sim.validate import kinematic_checks
@@ -23,7 +23,7 @@ def plan_scenario(plan):
     """The scenario a plan was made on: its recorded source file if it still exists,
     else the built-in scenario of its name."""
     src = plan.meta.get("scenario_source")
-    return scm.load_scenario(src if src and Path(src).is_file() else plan.meta["scenario"])
+    return load_scenario(src if src and Path(src).is_file() else plan.meta["scenario"])
 
 
 def validate_plan(plan, scenario=None, sim=None, physics=True, name=None) -> dict:
