@@ -182,3 +182,22 @@ def test_unknown_builtin_name():
     with pytest.raises(cfg.ConfigError, match="unknown scenario 'moon_walk'.*flat_ground"):
         scfg.load_scenario("moon_walk")
 
+
+def test_max_horizon_bounds_the_loader_the_planner_and_the_cli(tmp_path, capsys):
+    """``scenario.MAX_HORIZON`` is the one place the horizon bound 1–4 is written."""
+    from vfi_jax import cli, planner
+
+    assert scm.MAX_HORIZON == 4
+    d = _flat()
+    d["search"]["horizon"] = scm.MAX_HORIZON
+    sc = scfg.load_scenario(_write(tmp_path, d))
+    d["search"]["horizon"] = scm.MAX_HORIZON + 1
+    with pytest.raises(cfg.ConfigError, match="search.horizon: expected 1–4, got 5"):
+        scfg.load_scenario(_write(tmp_path, d))
+    with pytest.raises(ValueError, match="horizon: expected 1–4, got 5"):
+        planner.plan(sc, horizon=scm.MAX_HORIZON + 1)
+    parser = cli.build_parser()
+    assert parser.parse_args(["plan", "--horizon", str(scm.MAX_HORIZON)]).horizon == scm.MAX_HORIZON
+    with pytest.raises(SystemExit):
+        parser.parse_args(["plan", "--horizon", str(scm.MAX_HORIZON + 1)])
+    assert "invalid choice" in capsys.readouterr().err

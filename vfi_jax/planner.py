@@ -540,10 +540,10 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
         overrides["horizon"] = horizon
     if overrides:
         sc = scm.with_search(sc, **overrides)
-    if not 1 <= sc.search.horizon <= 4:
-        raise ValueError(f"horizon: expected 1–4, got {sc.search.horizon}")
-    if sc.search.horizon + sc.search.deepening > 4:  # never deeper than 4 layers in all
-        sc = scm.with_search(sc, deepening=4 - sc.search.horizon)
+    if not 1 <= sc.search.horizon <= scm.MAX_HORIZON:
+        raise ValueError(f"horizon: expected 1–{scm.MAX_HORIZON}, got {sc.search.horizon}")
+    if sc.search.horizon + sc.search.deepening > scm.MAX_HORIZON:  # never deeper than MAX_HORIZON layers in all
+        sc = scm.with_search(sc, deepening=scm.MAX_HORIZON - sc.search.horizon)
     q0 = scm.start_configuration(sc, seed)
     root = _node(sc, q0, _stance_np(scm.start_stance(sc, q0)))
     add_balance_term(sc, [root])
