@@ -112,8 +112,8 @@ def advance(problem, call, s):
     stage = jnp.where((stage == LIFT) & _lift_done(problem, call, s.kin), SHIFT, stage)
     # a stage entered now has no stall history yet
     stall = jnp.where(stage == s.stage, s.stall, 0)
-    shift_done = _shift_done(problem, call, s.q, stall, s.stage_steps[SHIFT])
-    stage = jnp.where((stage == SHIFT) & shift_done, TRANSITION, stage)
+    stage = jnp.where((stage == SHIFT) & _shift_done(problem, call, s.q, stall, s.stage_steps[SHIFT]),
+                      TRANSITION, stage)
     return jnp.where((stage == TRANSITION) & _transition_done(problem, call, s.kin), PLACE, stage)
 
 
