@@ -23,6 +23,8 @@ import numpy as np
 import vfi_jax  # noqa: F401
 from vfi_jax import posture as pm
 from vfi_jax import scenes
+from vfi_jax.config.planner import load_posture_params
+from vfi_jax.config.robot import load_robot
 
 SWEEP = {
     "eta_d": [2.0, 4.0, 8.0],
@@ -42,7 +44,7 @@ def calls(stance):
 
 
 def evaluate(params):
-    problem, q0, stance = scenes.wall_scene(params)
+    problem, q0, stance = scenes.wall_scene(load_robot(), params)
     pairs = calls(stance)
     B = len(pairs)
     st = jax.tree.map(lambda *a: jnp.stack(a), *[p[2] for p in pairs])
@@ -70,7 +72,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/posture_sweep.json")
     args = ap.parse_args()
-    base = pm.load_posture_params()
+    base = load_posture_params()
     rows = []
     print(f"{'parameter':>14} {'value':>8} {'succ/8':>6} {'QP/call':>8} {'backoff':>8} {'fwd m':>7} {'U_F':>9}")
     for name, values in SWEEP.items():

@@ -18,7 +18,7 @@ EXIT_PLAN_FAILED = 1
 
 
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
-    from vfi_jax.robot import DEFAULT_ROBOT, load_robot
+    from vfi_jax.config.robot import DEFAULT_ROBOT, load_robot
     from vfi_jax.sim.mjcf import robot_to_mjcf
 
     robot = load_robot(args.robot or DEFAULT_ROBOT)
@@ -29,7 +29,7 @@ def _cmd_export_mjcf(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_scene(args: argparse.Namespace) -> int:
-    from vfi_jax.scenario import load_scenario
+    from vfi_jax.config.scenario import load_scenario
     from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 
     sc = load_scenario(args.scenario)
@@ -65,7 +65,7 @@ def _load_plan_arg(path):
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from vfi_jax.scenario import load_scenario
+    from vfi_jax.config.scenario import load_scenario
     from vfi_jax.sim.report import validate_plan, write_report
     from vfi_jax.sim.scene import load_sim_config
 
@@ -83,7 +83,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from vfi_jax.scenario import load_scenario
+    from vfi_jax.config.scenario import load_scenario
     from vfi_jax.sim.report import plan_scenario
     from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 
@@ -108,7 +108,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from vfi_jax.scenario import builtin_scenarios, load_scenario
+    from vfi_jax.config.scenario import builtin_scenarios, load_scenario
 
     for name in builtin_scenarios():
         sc = load_scenario(name)
@@ -146,7 +146,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from vfi_jax.io import save_plan
     from vfi_jax.plot import plot_plan
     from vfi_jax.planner import plan
-    from vfi_jax.scenario import load_scenario
+    from vfi_jax.config.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     out = Path(args.out)
@@ -168,6 +168,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from vfi_jax.scenario import MAX_HORIZON
+
     parser = argparse.ArgumentParser(
         prog="vfi-jax", description="Multi-contact posture generation with vector-field inequalities."
     )
@@ -182,8 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", default="flat_ground",
                    help="built-in scenario name (see `vfi-jax scenarios`) or a scenario YAML (default: flat_ground)")
     p.add_argument("--seed", type=int, default=0, help="seed of the start-pose draw (default 0)")
-    p.add_argument("--horizon", type=int, choices=range(1, 5), default=None, metavar="K",
-                   help="RHCP horizon 1-4 (default: the scenario's)")
+    p.add_argument("--horizon", type=int, choices=range(1, MAX_HORIZON + 1), default=None, metavar="K",
+                   help=f"RHCP horizon 1-{MAX_HORIZON} (default: the scenario's)")
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--no-figure", action="store_true", help="skip plan.png")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

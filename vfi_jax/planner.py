@@ -53,6 +53,7 @@ import numpy as np
 from vfi_jax import machine
 from vfi_jax import posture as pm
 from vfi_jax import scenario as scm
+from vfi_jax.config.scenario import load_scenario
 from vfi_jax.support import com_margin, support_polygons
 
 
@@ -356,7 +357,7 @@ def _compiled_expand(problem, batch, example):
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     t = time.perf_counter()
-    fn = pm._expand.lower(problem, *example).compile()
+    fn = pm.expand_jit.lower(problem, *example).compile()
     _COMPILED[key] = fn
     return fn, time.perf_counter() - t
 
@@ -534,15 +535,15 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
     drawn with ``seed``. ``horizon`` and other ``SearchSettings`` fields given as keywords override the scenario's.
     ``progress(info: dict)`` is called after every executed step. Returns a :class:`Plan`
     (its ``status`` says how it ended; planning never raises on failure to plan)."""
-    sc = scenario if isinstance(scenario, scm.Scenario) else scm.load_scenario(scenario)
+    sc = scenario if isinstance(scenario, scm.Scenario) else load_scenario(scenario)
     if horizon is not None:
         overrides["horizon"] = horizon
     if overrides:
         sc = scm.with_search(sc, **overrides)
-    if not 1 <= sc.search.horizon <= 4:
-        raise ValueError(f"horizon: expected 1–4, got {sc.search.horizon}")
-    if sc.search.horizon + sc.search.deepening > 4:  # never deeper than 4 layers in all
-        sc = scm.with_search(sc, deepening=4 - sc.search.horizon)
+    if not 1 <= sc.search.horizon <= scm.MAX_HORIZON:
+        raise ValueError(f"horizon: expected 1–{scm.MAX_HORIZON}, got {sc.search.horizon}")
+    if sc.search.horizon + sc.search.deepening > scm.MAX_HORIZON:  # never deeper than MAX_HORIZON layers in all
+        sc = scm.with_search(sc, deepening=scm.MAX_HORIZON - sc.search.horizon)
     q0 = scm.start_configuration(sc, seed)
     root = _node(sc, q0, _stance_np(scm.start_stance(sc, q0)))
     add_balance_term(sc, [root])
