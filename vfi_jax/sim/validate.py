@@ -56,15 +56,16 @@ class Check:
 
 
 def qpos_of(q):
-    """Our q (..., 25) = [r, p, θ] → MuJoCo qpos [p, r, θ] (NumPy; vfi_jax.sim.mjcf's layout)."""
+    """Our q (..., 25) = [r, p, θ] → MuJoCo qpos (..., 25) [p, r, θ] (NumPy; vfi_jax.sim.mjcf's layout)."""
     q = np.asarray(q, float)
     return np.concatenate([q[..., 4:7], q[..., 0:4], q[..., 7:]], axis=-1)
 
 
 def support_steps(plan):
-    """Per step k: (rows of the trajectory that belong to it, index of the stance that
-    holds while it runs). A forward step starts from stance k; a back-up retraces step k's
-    own motion backwards, so the stance it lifts from is the one it returns to, k + 1."""
+    """Per step k (a list of K): (rows (n_k,) of the trajectory that belong to it, index
+    of the stance that holds while it runs). A forward step starts from stance k; a back-up
+    retraces step k's own motion backwards, so the stance it lifts from is the one it
+    returns to, k + 1."""
     out = []
     for k in range(len(plan.witness_q)):
         before = k if plan.move[k] != 2 else k + 1  # Move.BACKUP
@@ -74,10 +75,10 @@ def support_steps(plan):
 
 
 def holding_contacts(plan):
-    """Per plan sample: (the feet that hold the robot there, the index of their stance,
-    the step's foot of interest or -1) — all contacts while lifting (stage 0), all but
-    the foot of interest after. The start sample belongs to step 0 (or, in a plan of no
-    steps, to the start stance)."""
+    """Per plan sample (a list of T): (the feet that hold the robot there, a list of leg
+    indices; the index of their stance; the step's foot of interest or -1) — all contacts
+    while lifting (stage 0), all but the foot of interest after. The start sample belongs
+    to step 0 (or, in a plan of no steps, to the start stance)."""
     legs = len(plan.meta["leg_names"])
     out = [([f for f in range(legs) if plan.stance_in_contact[0, f]], 0, -1)] * len(plan.q)
     for k, (rows, before) in enumerate(support_steps(plan)):
@@ -95,7 +96,8 @@ def holding_contacts(plan):
 
 def pyramid_wrenches(points, normals, mu, edges=PYRAMID_EDGES):
     """(6, N·edges): [g; p × g] of each edge g = n + μ (cos θ t1 + sin θ t2) of each
-    contact's inscribed friction pyramid (unit weight: m g = 1), contact-major."""
+    contact's inscribed friction pyramid (unit weight: m g = 1), contact-major, for the
+    contacts at ``points`` (N, 3) with unit ``normals`` (N, 3) and friction ``mu`` (N,)."""
     p = np.asarray(points, float).reshape(-1, 3)
     n = np.asarray(normals, float).reshape(-1, 3)
     h = np.where(np.abs(n[:, 2:]) < 0.9, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
@@ -109,8 +111,9 @@ def pyramid_wrenches(points, normals, mu, edges=PYRAMID_EDGES):
 
 
 def balance_margin(com_xy, points, normals, mu, cap=np.inf):
-    """Signed L1 distance (m) of ``com_xy`` to the boundary of the support region of the
-    contacts (positive inside, negative outside; -inf if no CoM position balances).
+    """Signed L1 distance (m) of ``com_xy`` (2,) to the boundary of the support region of
+    the contacts at ``points`` (N, 3) with unit ``normals`` (N, 3) and friction ``mu`` (N,)
+    (positive inside, negative outside; -inf if no CoM position balances).
 
     Inside: the largest r such that the four corners com ± r x̂, com ± r ŷ (a diamond)
     are all in equilibrium — one LP with a force distribution per corner. Outside: the
@@ -143,7 +146,8 @@ def balance_margin(com_xy, points, normals, mu, cap=np.inf):
 
 
 def support_region(points, normals, mu, cap=np.inf, n_directions=32):
-    """Vertices (D, 2) of the support region of the contacts (for drawing): in each of
+    """Vertices (D, 2) of the support region of the contacts at ``points`` (N, 3) with unit
+    ``normals`` (N, 3) and friction ``mu`` (N,) (for drawing): in each of
     ``n_directions`` horizontal directions d, the CoM position furthest along d that is
     still in equilibrium (one LP each, the pyramid of ``balance_margin``). Empty (0, 2)
     if no CoM position balances."""
@@ -194,15 +198,12 @@ def _top_face(model, data, name):
     return n, p0, (out / np.linalg.norm(out, axis=-1, keepdims=True), verts)
 
 
-def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
-    """The kinematic checks of the module docstring on ``plan`` with the scene ``model``."""
-    tol = sim.kinematic
-    data = mujoco.MjData(model)
+def _pose_pass(plan, model, data, tol):
+    """MuJoCo's forward kinematics at every sample: the foot sites (T, 6, 3), the CoM
+    (T, 3), the ``penetration`` check and the deepest penetration overall (m)."""
     legs = plan.meta["leg_names"]
-    surfaces = plan.meta["surface_names"]
     r_sphere = float(plan.meta["sliding_radius"])
     sites = [model.site(f"foot_{leg}").id for leg in legs]
-    radius = np.array([model.geom(f"{leg}_foot").size[0] for leg in legs])
     torso = model.body("torso").id
     feet_geoms = {model.geom(f"{leg}_foot").id for leg in legs}
     qpos = qpos_of(plan.q)
@@ -225,13 +226,20 @@ def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
                 pen = (-c.dist - allowed, {"sample": t, "step": int(plan.step[t]), "geom": model.geom(g).name,
                                            "with": model.geom(other).name, "depth": -float(c.dist),
                                            "allowed": allowed})
-    checks = []
-    steps = support_steps(plan)
-    centres = plan.stance_points + radius[None, :, None] * plan.stance_normals
+    check = Check("penetration", pen[0] <= 0, max(pen[0], 0.0), 0.0, "m", pen[1],
+                  f"deepest robot–environment penetration beyond its allowance (deepest overall "
+                  f"{depth_worst:.4g} m)")
+    return feet, com, check
 
-    # contact drift
+
+def _drift_check(plan, model, feet, tol) -> Check:
+    """``contact_drift`` from the foot sites ``feet`` (T, 6, 3) of every sample."""
+    legs = plan.meta["leg_names"]
+    r_sphere = float(plan.meta["sliding_radius"])
+    radius = np.array([model.geom(f"{leg}_foot").size[0] for leg in legs])
+    centres = plan.stance_points + radius[None, :, None] * plan.stance_normals
     worst, where = 0.0, {}
-    for k, (rows, before) in enumerate(steps):
+    for k, (rows, before) in enumerate(support_steps(plan)):
         moving = plan.foot_of_interest[k]
         for f in range(len(legs)):
             if f == moving or not plan.stance_in_contact[before, f] or len(rows) == 0:
@@ -240,10 +248,13 @@ def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
             i = int(np.argmax(d))
             if d[i] > worst:
                 worst, where = float(d[i]), {"sample": int(rows[i]), "step": k, "foot": legs[f]}
-    checks.append(Check("contact_drift", worst <= r_sphere + tol["drift_tol"], worst, r_sphere + tol["drift_tol"], "m",
-                        where, "contact foot centre to its stance point's foot centre"))
+    return Check("contact_drift", worst <= r_sphere + tol["drift_tol"], worst, r_sphere + tol["drift_tol"], "m",
+                 where, "contact foot centre to its stance point's foot centre")
 
-    # contact points on their surfaces
+
+def _surface_check(plan, model, data, tol) -> Check:
+    """``contact_on_surface``: every stance contact point against its patch's top face."""
+    legs, surfaces = plan.meta["leg_names"], plan.meta["surface_names"]
     faces = {}
     worst, where = 0.0, {}
     for k in range(len(plan.stance_points)):
@@ -259,25 +270,27 @@ def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
                       float(np.linalg.norm(plan.stance_normals[k, f] - n)))
             if err > worst:
                 worst, where = err, {"stance": k, "foot": legs[f], "surface": s}
-    checks.append(Check("contact_on_surface", worst <= tol["surface_tol"], worst, tol["surface_tol"], "m", where,
-                        "off the patch plane, outside its boundary, or normal differing from the patch geom's"))
+    return Check("contact_on_surface", worst <= tol["surface_tol"], worst, tol["surface_tol"], "m", where,
+                 "off the patch plane, outside its boundary, or normal differing from the patch geom's")
 
-    checks.append(Check("penetration", pen[0] <= 0, max(pen[0], 0.0), 0.0, "m", pen[1],
-                        f"deepest robot–environment penetration beyond its allowance (deepest overall "
-                        f"{depth_worst:.4g} m)"))
 
-    # joint limits and the unit quaternion
+def _joint_checks(plan, model, tol) -> list[Check]:
+    """``joint_limits`` and ``unit_quaternion``."""
+    qpos = qpos_of(plan.q)
     lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
     excess = np.maximum(lo - qpos[:, 7:], qpos[:, 7:] - hi)
     t, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
-    checks.append(Check("joint_limits", excess[t, j] <= tol["joint_tol"], max(float(excess[t, j]), 0.0),
-                        tol["joint_tol"], "rad", {"sample": int(t), "joint": model.joint(int(j) + 1).name},
-                        "beyond the hinge range"))
     qerr = np.abs(np.linalg.norm(plan.q[:, :4], axis=-1) - 1.0)
-    checks.append(Check("unit_quaternion", qerr.max() <= 1e-9, float(qerr.max()), 1e-9, "",
-                        {"sample": int(np.argmax(qerr))}, "| ‖r‖ − 1 |"))
+    return [Check("joint_limits", excess[t, j] <= tol["joint_tol"], max(float(excess[t, j]), 0.0),
+                  tol["joint_tol"], "rad", {"sample": int(t), "joint": model.joint(int(j) + 1).name},
+                  "beyond the hinge range"),
+            Check("unit_quaternion", qerr.max() <= 1e-9, float(qerr.max()), 1e-9, "",
+                  {"sample": int(np.argmax(qerr))}, "| ‖r‖ − 1 |")]
 
-    # balance at every sample
+
+def _balance_check(plan, model, scenario, com, tol) -> Check:
+    """``balance`` at every sample, of MuJoCo's CoM ``com`` (T, 3)."""
+    surfaces = plan.meta["surface_names"]
     mu_of = {name: float(model.geom(f"surface_{scene_name(name)}").friction[0]) for name in surfaces}  # the scene's μ
     cap = float(scenario.params.support.max_normal_force)
     worst, where = np.inf, {}
@@ -286,6 +299,15 @@ def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
         m = balance_margin(com[i, :2], plan.stance_points[before, use], plan.stance_normals[before, use], mu, cap)
         if m < worst:
             worst, where = m, {"sample": i, "step": int(plan.step[i]), "stage": int(plan.stage[i])}
-    checks.append(Check("balance", worst >= -tol["balance_tol"], float(worst), tol["balance_tol"], "m", where,
-                        "signed L1 distance of MuJoCo's CoM to the support region's boundary (positive inside)"))
-    return checks
+    return Check("balance", worst >= -tol["balance_tol"], float(worst), tol["balance_tol"], "m", where,
+                 "signed L1 distance of MuJoCo's CoM to the support region's boundary (positive inside)")
+
+
+def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
+    """The kinematic checks of the module docstring on ``plan`` (its ``q`` (T, 25)) with the
+    scene ``model``, in the module docstring's order."""
+    tol = sim.kinematic
+    data = mujoco.MjData(model)
+    feet, com, penetration = _pose_pass(plan, model, data, tol)
+    return [_drift_check(plan, model, feet, tol), _surface_check(plan, model, data, tol), penetration,
+            *_joint_checks(plan, model, tol), _balance_check(plan, model, scenario, com, tol)]
