@@ -108,7 +108,8 @@ def main(argv=None) -> int:
 
     def save():  # after every row, so an interrupted run keeps what it measured
         Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
-    print(f"{'scenario':14s} {'engine':10s} {'B':>6s} {'compile s':>9s} {'steps/s':>11s} {'vs C':>7s} {'torso Δ (m)':>11s}")
+    print(f"{'scenario':14s} {'engine':10s} {'B':>6s} {'compile s':>9s} {'steps/s':>11s} {'vs C':>7s} "
+          f"{'torso Δ (m)':>11s}")
     for name in args.scenarios:
         sc = scm.load_scenario(name)
         xml = scene_to_mjcf(sc, sim)
@@ -133,7 +134,8 @@ def main(argv=None) -> int:
             rows.append({"scenario": name, "engine": "mjx", "batch": B, "compile_s": comp, "steps_per_s": rate,
                          "torso_delta_m": delta})
             save()
-            print(f"{name:14s} {'mjx':10s} {B:6d} {comp:9.1f} {rate:11.0f} {rate / c_rate:7.2f} {delta:11.2e}", flush=True)
+            print(f"{name:14s} {'mjx':10s} {B:6d} {comp:9.1f} {rate:11.0f} {rate / c_rate:7.2f} {delta:11.2e}",
+                  flush=True)
     print(f"wrote {args.out}")
     return 0
 

@@ -30,11 +30,13 @@ def _camera(lookat, distance, azimuth, elevation):
     return cam
 
 
-def _add_geom(scene, kind, size, pos, rgba, mat=np.eye(3)):
+def _add_geom(scene, kind, size, pos, rgba, mat=None):
+    """Append a geom (``mat`` (3, 3) its rotation, default none) to ``scene``; None if it is full."""
     if scene.ngeom >= scene.maxgeom:
         return None
     g = scene.geoms[scene.ngeom]
-    mujoco.mjv_initGeom(g, kind, np.asarray(size, float), np.asarray(pos, float), np.asarray(mat, float).ravel(),
+    mat = np.eye(3) if mat is None else np.asarray(mat, float)
+    mujoco.mjv_initGeom(g, kind, np.asarray(size, float), np.asarray(pos, float), mat.ravel(),
                         np.asarray(rgba, np.float32))
     scene.ngeom += 1
     return g
@@ -51,9 +53,9 @@ def _draw_overlay(scene, points, polygon, z):
 
 def render_plan(plan, model, scenario, sim, out_dir, width=640, height=480, fps=30, speed=4.0,
                 overlay=False, distance=1.4, azimuth=135.0, elevation=-30.0, video=True):
-    """Render ``plan`` on the scene ``model`` into ``out_dir``: keyframe PNGs and, if
-    ``video``, ``plan.mp4``. Width and height must be even (H.264). Returns the list of
-    files written."""
+    """Render ``plan`` on the scene ``model`` into ``out_dir``: keyframe PNGs (height,
+    width, RGB) and, if ``video``, ``plan.mp4`` at ``fps``, ``speed`` times the replay's
+    pace. Width and height (px) must be even (H.264). Returns the list of files written."""
     import imageio_ffmpeg
     from matplotlib.image import imsave
 

@@ -46,7 +46,8 @@ def validate_plan(plan, scenario=None, sim=None, physics=True, name=None) -> dic
         checks += replay_checks(plan, model, scenario, sim)[0]
     t2 = time.perf_counter()
     failed = [c for c in checks if not c.passed]
-    where = lambda c: ", ".join(f"{k} {v}" for k, v in c.where.items() if k in ("sample", "step", "stance", "foot", "geom", "joint", "stopped_at"))  # noqa: E731
+    shown = ("sample", "step", "stance", "foot", "geom", "joint", "stopped_at")
+    where = lambda c: ", ".join(f"{k} {v}" for k, v in c.where.items() if k in shown)
     name = name or source or f"{plan.meta['scenario']} seed {plan.meta['seed']}"
     if failed:
         summary = f"FAIL {name}: " + "; ".join(

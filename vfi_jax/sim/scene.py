@@ -71,7 +71,8 @@ def load_sim_config(path=None) -> SimConfig:
     """The scene / validation settings (the built-in file if ``path`` is None); a bad file
     raises ``ConfigError`` naming it and the key."""
     d = cfg.load(path if path is not None else cfg.packaged(*SIM_CONFIG), SIM_SCHEMA)
-    return SimConfig(**{k: {kk: vv if isinstance(vv, str) else float(vv) for kk, vv in v.items()} for k, v in d.items()})
+    return SimConfig(**{k: {kk: vv if isinstance(vv, str) else float(vv) for kk, vv in v.items()}
+                        for k, v in d.items()})
 
 
 def scene_name(s: str) -> str:
@@ -89,7 +90,8 @@ def _frame_quat(x, y, z):
     R = np.stack([x, y, z], axis=1)
     w = np.sqrt(max(0.0, 1.0 + np.trace(R))) / 2
     if w > 1e-6:
-        return np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
+        return np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w),
+                         (R[1, 0] - R[0, 1]) / (4 * w)])
     i = int(np.argmax(np.diag(R)))
     j, k = (i + 1) % 3, (i + 2) % 3
     s = np.sqrt(max(0.0, 1.0 + R[i, i] - R[j, j] - R[k, k])) * 2
@@ -141,9 +143,10 @@ def scene_bounds(scenario, margin):
 
 
 def obstacle_solids(faces, lower, upper):
-    """The convex solids of the obstacle faces, clipped to [lower, upper]: a list of
-    vertex arrays (V, 3), one per distinct solid (faces of one convex obstacle bound the
-    same solid); empty or flat solids are dropped."""
+    """The convex solids of the obstacle ``faces`` (``vfi_jax.environment.Face``), clipped
+    to [``lower`` (3,), ``upper`` (3,)] m: a list of vertex arrays (V, 3), one per distinct
+    solid (faces of one convex obstacle bound the same solid); empty or flat solids are
+    dropped."""
     box = [(s * np.eye(3)[i], upper if s > 0 else lower) for i in range(3) for s in (1.0, -1.0)]
     solids, seen = [], set()
     for face in faces:
@@ -195,8 +198,8 @@ def scene_to_mjcf(scenario, sim: SimConfig | None = None) -> str:
     world += g
     robot = scenario.robot
     head = [
-        f'<option timestep="{_f(sc["timestep"])}" integrator="implicitfast" gravity="0 0 -9.81" '
-        f'cone="elliptic" impratio="10"/>',
+        (f'<option timestep="{_f(sc["timestep"])}" integrator="implicitfast" gravity="0 0 -9.81" '
+         f'cone="elliptic" impratio="10"/>'),
         '<visual><global offwidth="1920" offheight="1080"/><headlight ambient="0.4 0.4 0.4"/></visual>',
         "<default>",
         f'  <joint damping="{_f(act["damping"])}" armature="{_f(act["armature"])}"/>',
