@@ -21,8 +21,8 @@ from vfi_jax import io as pio
 from vfi_jax import scenario as scm
 from vfi_jax.sim.report import validate_plan
 from vfi_jax.sim.scene import load_sim_config, obstacle_solids, scene_to_mjcf
-from vfi_jax.sim.control import distribute_wrench
-from vfi_jax.sim.replay import sample_times, slip_velocity, swing_offsets
+from vfi_jax.sim.control import distribute_wrench, swing_offsets
+from vfi_jax.sim.replay import sample_times, slip_velocity
 from vfi_jax.sim.validate import balance_margin, qpos_of, support_region
 
 
@@ -269,16 +269,16 @@ def test_a_diverging_simulation_fails_the_simulation_check(short, sim):
 
 @pytest.mark.parametrize("mode", ["force", "servo"])
 def test_a_mujoco_instability_warning_fails_the_simulation_check(short, sim, monkeypatch, mode):
-    from vfi_jax.sim import replay
+    from vfi_jax.sim import control, replay
 
     sc, p = short
     sim = dataclasses.replace(sim, control={**sim.control, "mode": mode})
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
     # NaN joint torques make qacc NaN: MuJoCo warns, resets the state to time 0 and goes on
     if mode == "servo":
-        monkeypatch.setattr(replay, "feedforward", lambda plan, *a, **k: (np.full((len(plan.q), 18), np.nan), 0))
+        monkeypatch.setattr(control, "feedforward", lambda plan, *a, **k: (np.full((len(plan.q), 18), np.nan), 0))
     else:
-        monkeypatch.setattr(replay, "balance_torques", lambda model, d, sites, holding, *a, **k: (np.full(model.nv - 6, np.nan), 0.0, np.ones(len(holding))))
+        monkeypatch.setattr(control, "balance_torques", lambda model, d, sites, holding, *a, **k: (np.full(model.nv - 6, np.nan), 0.0, np.ones(len(holding))))
     checks, _ = replay.replay_checks(p, model, sc, sim)
     s = next(c for c in checks if c.name == "simulation")
     assert not s.passed and s.where["cause"] == "warning mjWARN_BADQACC"
@@ -289,20 +289,20 @@ def test_a_diverging_replay_says_where_in_the_plan_it_stopped(short, sim, monkey
     """The simulation check of a replay that diverges mid-plan names the sample, step and
     stage being executed: here the force controller's torques turn NaN from the middle
     sample's time on."""
-    from vfi_jax.sim import replay
+    from vfi_jax.sim import control, replay
 
     sc, p = short
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
     times = replay.sample_times(p, sim)
     k = len(times) // 2
     t_bad = sim.replay["settle_s"] + times[k]
-    real = replay.balance_torques
+    real = control.balance_torques
 
     def nan_late(model, d, sites, holding, *a, **kw):
         tau, miss, normal = real(model, d, sites, holding, *a, **kw)
         return (np.full_like(tau, np.nan) if d.time >= t_bad else tau), miss, normal
 
-    monkeypatch.setattr(replay, "balance_torques", nan_late)
+    monkeypatch.setattr(control, "balance_torques", nan_late)
     checks, _ = replay.replay_checks(p, model, sc, sim)
     s = next(c for c in checks if c.name == "simulation")
     assert not s.passed and s.where["cause"] == "warning mjWARN_BADQACC"
@@ -405,14 +405,14 @@ def test_holding_legs_the_force_controller_leaves_unloaded_hold_their_feet(short
     foot where it was when it went light, pressed ``preload`` into its surface (a
     torque-controlled leg with nothing to push would be limp and its foot would wander);
     a loaded one is torque-controlled, its servo told to stay where it is."""
-    from vfi_jax.sim import replay
+    from vfi_jax.sim import control, replay
 
     sc, p = short
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
-    real = replay.balance_torques
-    monkeypatch.setattr(replay, "balance_torques", lambda model, d, sites, holding, *a, **k: (
+    real = control.balance_torques
+    monkeypatch.setattr(control, "balance_torques", lambda model, d, sites, holding, *a, **k: (
         *real(model, d, sites, holding, *a, **k)[:2], np.full(len(holding), load)))
-    use, before, moving = replay.holding_contacts(p)[1]  # settling commands sample 0 → 1's start
+    use, before, moving = control.holding_contacts(p)[1]  # settling commands sample 0 → 1's start
     feet = [f for f in use if f != moving]
     sites = [model.site(f"foot_{p.meta['leg_names'][f]}").id for f in feet]
     seen = []

@@ -1,18 +1,36 @@
-"""A balance controller for the physics replay: torso pose feedback through regulated
-contact forces (docs/validation.md, "The force controller").
+"""The physics replay's two controllers (``control.mode`` of ``configs/sim/default.yaml``;
+docs/validation.md measures both), as objects ``vfi_jax.sim.replay.Replay`` asks once per
+physics step for the servo targets (rad) and the applied joint torques (N m).
 
-Every control period the controller reads the simulated state and asks for the wrench
-on the robot that returns its torso to the plan (a PD law on the torso's position and
-orientation error, plus the weight), distributes that wrench over the holding contacts
-(``distribute_wrench``: forces inside their friction pyramids and the servos' torque
-limit, each normal force at least ``min_normal`` · weight — on walls always, elsewhere
-where that costs no friction — as little friction as possible), and turns the forces into
-joint torques τ = g(q) − Σ J_iᵀ f_i. The legs that hold are torque-controlled (the replay
-tells their position servos to stay where they are), except those the distribution leaves
-(almost) unloaded, whose servos hold their feet (a leg with no force to push is limp);
-the other legs track the plan with their servos, gravity compensated. So the contact
-forces are the controller's, not whatever the servos' compliance leaves, and a wall
-contact stays loaded.
+Each controller fixes beforehand, from the plan, its joint ``offsets`` (T, 18) added to the
+planned angles and its ``feedforward`` (T, 18) torques (the replay interpolates both in
+time); what it changes while the replay runs is named in its class docstring.
+
+- ``ForceController`` (``force``, the default): the holding legs are torque-controlled so
+  that the contact forces return the torso to the plan, within the friction pyramids and
+  the servo torque limit, feet on walls pressed with at least ``min_normal`` · weight; a
+  holding foot the distribution leaves (almost) unloaded, below ``hold_below`` · weight,
+  would hang from a limp leg and wander, so its servos hold it instead; the other legs'
+  servos track the plan, a swinging foot lifted up to ``swing_height`` off the surface it
+  slides along (``swing_offsets``).
+- ``ServoController`` (``servo``): every servo tracks the planned angles, with a joint
+  torque feedforward from a least-friction static force distribution of each sample
+  (``feedforward``) and a 100 Hz loop that keeps feet on steep surfaces pressed
+  ``preload`` into them (``ServoController.keep_contacts``).
+
+The force controller (docs/validation.md, "The force controller"): torso pose feedback
+through regulated contact forces. Every control period the controller reads the simulated
+state and asks for the wrench on the robot that returns its torso to the plan (a PD law on
+the torso's position and orientation error, plus the weight), distributes that wrench over
+the holding contacts (``distribute_wrench``: forces inside their friction pyramids and the
+servos' torque limit, each normal force at least ``min_normal`` · weight — on walls
+always, elsewhere where that costs no friction — as little friction as possible), and
+turns the forces into joint torques τ = g(q) − Σ J_iᵀ f_i. The legs that hold are
+torque-controlled (the replay tells their position servos to stay where they are), except
+those the distribution leaves (almost) unloaded, whose servos hold their feet (a leg with
+no force to push is limp); the other legs track the plan with their servos, gravity
+compensated. So the contact forces are the controller's, not whatever the servos'
+compliance leaves, and a wall contact stays loaded.
 
 The LP's fixed weights, per unit of force in weights (m g = 1): friction 1, a shortfall
 of a floor foot's ``min_normal`` 0.5 (cheaper than friction: near a support edge the
@@ -26,7 +44,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import linprog
 
-from vfi_jax.sim.validate import PYRAMID_EDGES, pyramid_wrenches
+from vfi_jax.sim.validate import PYRAMID_EDGES, holding_contacts, pyramid_wrenches, qpos_of, support_steps
 
 
 def distribute_wrench(points, normals, mu, wrench, min_normal=None, max_normal=None, load_cost=None,
@@ -56,7 +74,7 @@ def distribute_wrench(points, normals, mu, wrench, min_normal=None, max_normal=N
     soft = np.isfinite(short_cost) & (min_normal is not None)
     # x = [a (N), λ (N·E), s+ s− (the wrench error, if slack), σ (N: how far N_i is short of min_normal)]
     nx = n_f + n_s + N
-    col = lambda m, at=0: np.c_[np.zeros((len(m), at)), m, np.zeros((len(m), nx - at - m.shape[1]))]  # noqa: E731
+    col = lambda m, at=0: np.c_[np.zeros((len(m), at)), m, np.zeros((len(m), nx - at - m.shape[1]))]
     normal_part = np.r_[normals.T, np.cross(points, normals).T]  # (6, N)
     A_eq = col(np.c_[normal_part, W])
     if n_s:
@@ -71,7 +89,8 @@ def distribute_wrench(points, normals, mu, wrench, min_normal=None, max_normal=N
         b = np.broadcast_to(np.asarray(max_normal, float), (N,))
         rows.append(col(load)[np.isfinite(b)]), rhs.append(b[np.isfinite(b)])
     if min_normal is not None:  # −N_i − σ_i ≤ −min_i
-        rows.append(-col(load) - col(np.eye(N), n_f + n_s)), rhs.append(-np.broadcast_to(np.asarray(min_normal, float), (N,)))
+        rows.append(-col(load) - col(np.eye(N), n_f + n_s))
+        rhs.append(-np.broadcast_to(np.asarray(min_normal, float), (N,)))
     if torque_map is not None:
         forces = np.zeros((3 * N, n_f))  # (a, λ) → the stacked forces
         for i in range(N):
@@ -137,13 +156,231 @@ def balance_torques(model, data, sites, holding, target, normals, mu, settings, 
     jt = force_to_torque(model, data, [sites[h] for h in holding])
     lifting = np.array([h == unload for h in holding])
     steep = normals[holding, 2] <= settings["steep_nz"]  # walls: gravity does not press these feet on
-    args = dict(min_normal=np.where(lifting, 0.0, min(settings["min_normal"], cap)),
-                min_normal_cost=np.where(steep, np.inf, 0.5), max_normal=cap,
-                load_cost=10.0 * lifting, slack=100.0)
+    args = {"min_normal": np.where(lifting, 0.0, min(settings["min_normal"], cap)),
+            "min_normal_cost": np.where(steep, np.inf, 0.5), "max_normal": cap,
+            "load_cost": 10.0 * lifting, "slack": 100.0}
     pts = data.site_xpos[[sites[h] for h in holding]] - data.subtree_com[torso]
     wrench = np.r_[force, torque] / weight
-    f, err = distribute_wrench(pts, normals[holding], mu[holding], wrench, torque_map=jt,
-                               torque_bounds=((gravity - torque_limit) / weight, (gravity + torque_limit) / weight), **args)
+    bounds = ((gravity - torque_limit) / weight, (gravity + torque_limit) / weight)
+    f, err = distribute_wrench(pts, normals[holding], mu[holding], wrench, torque_map=jt, torque_bounds=bounds, **args)
     if f is None:  # gravity alone past the limit: distribute without the torque rows
         f, err = distribute_wrench(pts, normals[holding], mu[holding], wrench, **args)
     return gravity - jt @ (weight * f.ravel()), err, np.einsum("ij,ij->i", f, normals[holding])
+
+
+# ---------------------------------------------------------------------------------
+# Joint motions through a leg's Jacobian
+# ---------------------------------------------------------------------------------
+
+
+def foot_sites(model, plan) -> list[int]:
+    """The MuJoCo site ids (6,) of the plan's feet (``foot_<leg>``), in ``leg_names`` order."""
+    return [model.site(f"foot_{leg}").id for leg in plan.meta["leg_names"]]
+
+
+def leg_step(model, data, site, f, move) -> np.ndarray:
+    """(3,) rad: the joint change of leg ``f`` that moves its foot ``site`` by ``move`` (3,)
+    m, through the leg's damped-least-squares Jacobian (stretched legs are singular).
+    Needs ``data``'s kinematics for the posture."""
+    jac = np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jac, None, site)
+    J = jac[:, 6 + 3 * f:9 + 3 * f]
+    return J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), move)
+
+
+def swing_offsets(plan, model, times, height) -> np.ndarray:
+    """(T, 18) joint offsets (rad) that lift each swinging foot of interest ``height`` · sin(π u)
+    (m) along its target surface's normal, u going 0 → 1 over the samples where it is free
+    (transition and placement): the plan slides a foot along its surface within h of it
+    (sometimes 1 mm into it), which a real foot does with clearance, not by dragging.
+    Through each leg's damped-least-squares Jacobian at the planned posture. ``times`` (T,)
+    s: the replay's sample times (``vfi_jax.sim.replay.sample_times``)."""
+    data = mujoco.MjData(model)
+    qpos = qpos_of(plan.q)
+    out = np.zeros((len(qpos), model.nv - 6))
+    for k, (rows, _before) in enumerate(support_steps(plan)):
+        f = int(plan.foot_of_interest[k])
+        free = rows[plan.stage[rows] >= 2]
+        if len(free) == 0 or height <= 0:
+            continue
+        site = model.site(f"foot_{plan.meta['leg_names'][f]}").id
+        t0 = times[free[0] - 1] if free[0] > 0 else times[free[0]]
+        u = (times[free] - t0) / max(times[free[-1]] - t0, 1e-9)
+        for i, ui in zip(free, u):
+            data.qpos[:] = qpos[i]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
+            move = height * np.sin(np.pi * ui) * plan.stance_normals[k + 1, f]
+            out[i, 3 * f:3 * f + 3] = leg_step(model, data, site, f, move)
+    return out
+
+
+# ---------------------------------------------------------------------------------
+# The servo controller's static feedforward
+# ---------------------------------------------------------------------------------
+
+
+def contact_forces(points, normals, mu, com_xy, weight, cap=np.inf):
+    """A static force distribution (N, 3) (N) holding ``weight`` (N) with its CoM at
+    ``com_xy`` (2,) m, or None if there is none: the least-friction distribution of
+    ``distribute_wrench`` over the contacts at ``points`` (N, 3) m with unit ``normals``
+    (N, 3) and friction ``mu`` (N,), each normal force ≤ ``cap`` · weight."""
+    pts = np.asarray(points, float) - np.r_[com_xy, 0.0]
+    f, _ = distribute_wrench(pts, normals, mu, np.r_[0.0, 0.0, 1.0, 0.0, 0.0, 0.0], max_normal=cap)
+    return None if f is None else weight * f
+
+
+def feedforward(plan, model, sim, cap=np.inf) -> tuple[np.ndarray, int]:
+    """(T, 18) joint torques (N m) that hold each planned sample statically — gravity
+    minus the joint torques of the least-friction contact force distribution
+    (``contact_forces``) on its holding contacts, clipped to the servo limit — and the
+    number of samples with no static force distribution (gravity only there)."""
+    data = mujoco.MjData(model)
+    sites = foot_sites(model, plan)
+    weight = float(np.sum(model.body_mass)) * -model.opt.gravity[2]
+    torso = model.body("torso").id
+    qpos = qpos_of(plan.q)
+    tau = np.zeros((len(qpos), model.nv - 6))
+    missing = 0
+    jac = np.zeros((3, model.nv))
+    for i, (use, before, _) in enumerate(holding_contacts(plan)):
+        data.qpos[:] = qpos[i]
+        data.qvel[:] = 0.0
+        mujoco.mj_forward(model, data)
+        mu = [float(plan.meta["friction"][s]) for s in plan.stance_surface[before, use]]
+        f = contact_forces(data.site_xpos[[sites[u] for u in use]], plan.stance_normals[before, use], mu,
+                           data.subtree_com[torso][:2], weight, cap)
+        t = data.qfrc_bias.copy()
+        missing += f is None
+        for a, u in enumerate(use if f is not None else ()):
+            mujoco.mj_jacSite(model, data, jac, None, sites[u])
+            t -= jac.T @ f[a]
+        tau[i] = t[6:]
+    lim = sim.actuator["force_limit"]
+    return np.clip(tau, -lim, lim), missing
+
+
+# ---------------------------------------------------------------------------------
+# The controllers
+# ---------------------------------------------------------------------------------
+
+
+def balanced_feet(plan, holding, i) -> list[int]:
+    """The feet the force controller holds the robot with at sample i (``holding`` =
+    ``vfi_jax.sim.validate.holding_contacts(plan)``): the holding contacts, and the foot of
+    interest while lifting and shifting keep it on its surface (eq. 11), to be unloaded."""
+    use, before, moving = holding[i]
+    if moving >= 0 and plan.stage[i] <= 1 and plan.stance_in_contact[before, moving] and moving not in use:
+        return [*use, moving]
+    return list(use)
+
+
+class ForceController:
+    """``control.mode: force`` (module docstring). Offsets: the swing lift
+    (``swing_offsets``); no feedforward. Mutable, renewed by each control update
+    (``update``, every ``control.period`` and at once when a foot lifts or lands):
+    ``torque`` (18,) N m, the joint torques sent until the next; ``active``, the feet it
+    balances on; ``servo_held``, those of them it gave less than ``hold_below`` · weight,
+    servo-held, not limp; ``anchor``, each servo-held foot's site position (3,) m when it
+    went light; ``hold`` (18,) rad, their servo targets."""
+
+    def __init__(self, plan, model, scenario, sim, times):
+        self.plan, self.model, self.settings, self.preload = plan, model, sim.control, sim.replay["preload"]
+        self.sites = foot_sites(model, plan)
+        self.holding = holding_contacts(plan)
+        self.cap = float(scenario.params.support.max_normal_force)
+        self.limit = sim.actuator["force_limit"]
+        self.period = max(1, round(self.settings["period"] / model.opt.timestep))
+        self.friction = np.array([[float(plan.meta["friction"][k]) if k >= 0 else 0.0 for k in row]
+                                  for row in plan.stance_surface])  # (S, 6): each stance foot's μ
+        self.missing = 0  # samples without a static force distribution: none asked for
+        self.feedforward = np.zeros((len(times), model.nv - 6))
+        self.offsets = swing_offsets(plan, model, times, self.settings["swing_height"])
+        self.torque = np.zeros(model.nv - 6)
+        self.active = list(self.holding[0][0])
+        self.servo_held = []
+        self.anchor = {}
+        self.hold = np.zeros(model.nv - 6)
+
+    def act(self, data, n, i, s, theta, tau, torso_target):
+        """(servo targets (18,) rad, applied joint torques (18,) N m) for physics step n,
+        executing sample i at plan time s with the interpolated targets ``theta`` (18,) and
+        feedforward ``tau`` (18,) (zero here); ``torso_target``: s → the planned torso
+        (p (3,), r (4,), v (3,)). The loaded holding legs are torque-controlled: their
+        servos hold where they are."""
+        if n % self.period == 0 or balanced_feet(self.plan, self.holding, i) != self.active:
+            self.update(data, i, torso_target(s))
+        theta = theta.copy()
+        for f in self.active:  # a leg with (almost) no load would be limp: its servo holds the foot
+            held = self.hold if f in self.servo_held else data.qpos[7:]
+            theta[3 * f:3 * f + 3] = held[3 * f:3 * f + 3]
+        return theta, np.clip(self.torque, -self.limit, self.limit)
+
+    def update(self, data, i, target):
+        """The control update (``balance_torques``) for the feet holding at sample i, the
+        torso to be returned to ``target`` (p (3,), r (4,), v (3,)); servo targets for the
+        feet it leaves light, that keep each where it was when it went light."""
+        plan, model, sites = self.plan, self.model, self.sites
+        _, before, moving = self.holding[i]
+        use = balanced_feet(plan, self.holding, i)
+        self.active = use
+        self.torque, _, normal = balance_torques(model, data, sites, use, target, plan.stance_normals[before],
+                                                 self.friction[before], self.settings, self.cap, self.limit,
+                                                 unload=moving if moving in use else -1)
+        self.servo_held = [f for f, n in zip(use, normal) if n < self.settings["hold_below"]]
+        for f in [f for f in self.anchor if f not in self.servo_held]:
+            del self.anchor[f]
+        for f in self.servo_held:
+            self.anchor.setdefault(f, data.site_xpos[sites[f]].copy())
+            d = self.anchor[f] - data.site_xpos[sites[f]] - self.preload * plan.stance_normals[before, f]
+            self.hold[3 * f:3 * f + 3] = data.qpos[7 + 3 * f:10 + 3 * f] + leg_step(model, data, sites[f], f, d)
+
+
+class ServoController:
+    """``control.mode: servo`` (module docstring). No offsets; feedforward: the static
+    torques of ``feedforward`` (``missing``: the samples without a static force
+    distribution). Mutable: ``offset`` (18,) rad, the contact-keeping loop's joint offsets
+    (``keep_contacts``, every ``replay.keep_period``) added to the servo targets."""
+
+    def __init__(self, plan, model, scenario, sim, times):
+        self.plan, self.model, self.settings = plan, model, sim.replay
+        self.sites = foot_sites(model, plan)
+        self.radius = np.array([model.geom(f"{leg}_foot").size[0] for leg in plan.meta["leg_names"]])
+        self.holding = holding_contacts(plan)
+        self.every = max(1, round(self.settings["keep_period"] / model.opt.timestep))
+        cap = float(scenario.params.support.max_normal_force)
+        self.feedforward, self.missing = feedforward(plan, model, sim, cap)
+        self.offsets = np.zeros_like(self.feedforward)
+        self.offset = np.zeros(model.nv - 6)
+
+    def act(self, data, n, i, s, theta, tau, torso_target):
+        """(servo targets (18,) rad, applied joint torques (18,) N m) for physics step n,
+        executing sample i at plan time s: the interpolated targets ``theta`` (18,) plus
+        the contact-keeping offsets, and the interpolated feedforward ``tau`` (18,)."""
+        if n % self.every == 0:
+            self.keep_contacts(data, i)
+        return theta + self.offset, tau
+
+    def keep_contacts(self, data, i):
+        """Press each holding foot of sample i on a steep surface (n_z ≤ ``keep_max_nz``;
+        gravity loads the others) and not being lifted ``preload`` into its surface:
+        integral action on its measured gap, through its leg's Jacobian (offsets ≤ 0.1 rad)."""
+        plan, rp, offset = self.plan, self.settings, self.offset
+        use, before, moving = self.holding[i]
+        for f in range(len(self.sites)):
+            n = plan.stance_normals[before, f]
+            if f not in use or f == moving or n[2] > rp["keep_max_nz"]:
+                offset[3 * f:3 * f + 3] = 0.0
+                continue
+            gap = (data.site_xpos[self.sites[f]] - plan.stance_points[before, f]) @ n - self.radius[f]
+            d = leg_step(self.model, data, self.sites[f], f, -rp["keep_gain"] * (gap + rp["preload"]) * n)
+            offset[3 * f:3 * f + 3] = np.clip(offset[3 * f:3 * f + 3] + d, -0.1, 0.1)
+
+
+CONTROLLERS = {"force": ForceController, "servo": ServoController}
+
+
+def make_controller(plan, model, scenario, sim, times):
+    """The controller ``sim.control["mode"]`` names, for ``plan`` on the scene ``model``
+    with sample times ``times`` (T,) s."""
+    return CONTROLLERS[sim.control["mode"]](plan, model, scenario, sim, times)
