@@ -89,6 +89,23 @@ def rng():
     return np.random.default_rng(20261214)
 
 
+@pytest.fixture(scope="module")
+def sim():
+    """The MuJoCo scene / validation settings (configs/sim/default.yaml), for the
+    test_sim_* modules: module-scoped, so each module loads them once."""
+    from vfi_jax.sim.scene import load_sim_config
+
+    return load_sim_config()
+
+
+@pytest.fixture(scope="module")
+def short(flat):
+    """(scenario, plan): the flat plan cut after its first two steps (a valid plan: the sim
+    tests validate and replay it in seconds instead of the whole plan); once per module."""
+    sc, p = flat
+    return sc, p.first_steps(2)
+
+
 def random_unit_quaternions(rng, n):
     """Uniform random unit quaternions (n, 4)."""
     r = rng.normal(size=(n, 4))

@@ -1,0 +1,39 @@
+"""The commands ``vfi-jax export-scene``, ``validate`` and ``render`` (``vfi_jax.sim.render``:
+keyframes and video of a real plan)."""
+
+from __future__ import annotations
+
+import mujoco
+
+from vfi_jax import cli
+from vfi_jax import io as pio
+
+
+def test_validate_and_render_commands(flat, tmp_path, capsys):
+    _, p = flat
+    assert cli.main(["export-scene", "wall_walking", "-o", str(tmp_path / "ww.xml")]) == 0
+    assert mujoco.MjModel.from_xml_path(str(tmp_path / "ww.xml")).nu == 18
+    assert cli.main(["export-scene", "no_such_scenario", "-o", str(tmp_path / "x.xml")]) == 2
+    assert not (tmp_path / "x.xml").exists()
+    pio.save_plan(p, tmp_path / "plan")
+    assert cli.main(["validate", str(tmp_path / "plan"), "--no-physics", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert f"PASS {tmp_path / 'plan'}" in out and (tmp_path / "plan" / "validation.json").is_file()
+    assert cli.main(["validate", str(tmp_path / "missing")]) == 2
+    assert cli.main(["render", str(tmp_path / "plan"), "--width", "161"]) == 2
+    rc = cli.main(["render", str(tmp_path / "plan"), "--out", str(tmp_path / "r"), "--width", "160",
+                   "--height", "120", "--speed", "40", "--fps", "10", "--overlay"])
+    assert rc == 0
+    from matplotlib.image import imread
+
+    pngs = sorted((tmp_path / "r").glob("keyframe_*.png"))
+    assert len(pngs) == len(p.witness_q) + 1
+    for f in pngs:
+        img = imread(f)
+        assert img.shape[:2] == (120, 160) and img[..., :3].std() > 0.01  # not blank
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "r" / "plan.mp4"))
+    meta = reader.__next__()
+    assert tuple(meta["size"]) == (160, 120)
+    assert sum(1 for _ in reader) >= 2
