@@ -36,9 +36,9 @@ import vfi_jax  # noqa: F401, E402  (enables float64)
 @pytest.fixture(scope="session")
 def flat(tmp_path_factory, worker_id):
     """(scenario, plan) of flat_ground, seed 0: planned once for the whole test run
-    (test_planner and test_sim check it). Under pytest-xdist the first worker to ask plans
-    and saves it in the run's shared temporary folder; the others load it (a lossless
-    round trip, test_saved_plan_round_trips) instead of planning it again."""
+    (test_planner and the test_sim_* modules check it). Under pytest-xdist the first
+    worker to ask plans and saves it in the run's shared temporary folder; the others load
+    it (a lossless round trip, test_saved_plan_round_trips) instead of planning it again."""
     from filelock import FileLock
 
     from vfi_jax import io as pio
