@@ -36,9 +36,9 @@ import vfi_jax  # noqa: F401, E402  (enables float64)
 @pytest.fixture(scope="session")
 def flat(tmp_path_factory, worker_id):
     """(scenario, plan) of flat_ground, seed 0: planned once for the whole test run
-    (test_planner and test_sim check it). Under pytest-xdist the first worker to ask plans
-    and saves it in the run's shared temporary folder; the others load it (a lossless
-    round trip, test_saved_plan_round_trips) instead of planning it again."""
+    (test_planner and the test_sim_* modules check it). Under pytest-xdist the first
+    worker to ask plans and saves it in the run's shared temporary folder; the others load
+    it (a lossless round trip, test_saved_plan_round_trips) instead of planning it again."""
     from filelock import FileLock
 
     from vfi_jax import io as pio
@@ -87,6 +87,23 @@ def _drop_compiled_programs():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261214)
+
+
+@pytest.fixture(scope="module")
+def sim():
+    """The MuJoCo scene / validation settings (configs/sim/default.yaml), for the
+    test_sim_* modules: module-scoped, so each module loads them once."""
+    from vfi_jax.sim.scene import load_sim_config
+
+    return load_sim_config()
+
+
+@pytest.fixture(scope="module")
+def short(flat):
+    """(scenario, plan): the flat plan cut after its first two steps (a valid plan: the sim
+    tests validate and replay it in seconds instead of the whole plan); once per module."""
+    sc, p = flat
+    return sc, p.first_steps(2)
 
 
 def random_unit_quaternions(rng, n):
