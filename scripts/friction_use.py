@@ -19,8 +19,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from vfi_jax import io as pio
 from vfi_jax import machine as vm
+from vfi_jax.plan import load_plan
 from vfi_jax.sim.control import distribute_wrench, force_to_torque
 from vfi_jax.sim.report import plan_scenario
 from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
@@ -38,8 +38,8 @@ def least_friction(model, data, sites, plan, i, holding, cap, torque_limit, tol=
     jt = force_to_torque(model, data, [sites[h] for h in use])
     mu = np.array([float(plan.meta["friction"][s]) for s in plan.stance_surface[before, use]])
     pts = data.site_xpos[[sites[u] for u in use]] - data.subtree_com[model.body("torso").id]
-    limits = {} if not np.isfinite(torque_limit) else dict(
-        torque_map=jt, torque_bounds=((gravity - torque_limit) / weight, (gravity + torque_limit) / weight))
+    limits = {} if not np.isfinite(torque_limit) else {
+        "torque_map": jt, "torque_bounds": ((gravity - torque_limit) / weight, (gravity + torque_limit) / weight)}
 
     def holds(t):
         return distribute_wrench(pts, plan.stance_normals[before, use], t * mu, np.r_[0, 0, 1.0, 0, 0, 0],
@@ -57,7 +57,7 @@ def least_friction(model, data, sites, plan, i, holding, cap, torque_limit, tol=
 
 
 def friction_use(path, every=1, torque=True) -> dict:
-    plan = pio.load_plan(Path(path) / "plan.npz" if Path(path).is_dir() else path)
+    plan = load_plan(Path(path) / "plan.npz" if Path(path).is_dir() else path)
     sc, sim = plan_scenario(plan), load_sim_config()
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
     data = mujoco.MjData(model)

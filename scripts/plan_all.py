@@ -28,8 +28,9 @@ import numpy as np
 
 from vfi_jax import machine as vm
 from vfi_jax import planner, qp
-from vfi_jax.io import save_plan
-from vfi_jax.scenario import SEARCH_TARGETS, builtin_scenarios, load_scenario, with_params
+from vfi_jax.plan import save_plan
+from vfi_jax.scenario import builtin_scenarios, load_scenario, with_params
+from vfi_jax.search import SEARCH_TARGETS
 
 
 def _summary(rows):

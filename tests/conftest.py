@@ -41,8 +41,8 @@ def flat(tmp_path_factory, worker_id):
     round trip, test_saved_plan_round_trips) instead of planning it again."""
     from filelock import FileLock
 
-    from vfi_jax import io as pio
     from vfi_jax import scenario as scm
+    from vfi_jax.plan import load_plan, save_plan
     from vfi_jax.planner import plan
 
     sc = scm.load_scenario("flat_ground")
@@ -51,9 +51,9 @@ def flat(tmp_path_factory, worker_id):
         shared = shared.parent
     with FileLock(str(shared / "flat_plan.lock")):
         if (shared / "flat_plan" / "plan.npz").exists():
-            return sc, pio.load_plan(shared / "flat_plan")
+            return sc, load_plan(shared / "flat_plan")
         p = plan(sc, seed=0)
-        pio.save_plan(p, shared / "flat_plan")
+        save_plan(p, shared / "flat_plan")
     return sc, p
 
 

@@ -17,10 +17,11 @@ from scipy.optimize import linprog
 
 from conftest import contact_wrench_matrix
 from vfi_jax import cli
-from vfi_jax import io as pio
 from vfi_jax import scenario as scm
 from vfi_jax.environment import boundary_planes
-from vfi_jax.planner import Move, PlanStatus, plan
+from vfi_jax.plan import load_plan, save_plan
+from vfi_jax.planner import plan
+from vfi_jax.search import Move, PlanStatus
 
 K = 8  # friction-pyramid edges, the library's documented convention (docs/posture.md)
 
@@ -123,8 +124,8 @@ def test_first_steps_is_a_plan_of_its_own(flat):
 
 def test_saved_plan_round_trips(flat, tmp_path):
     _, p = flat
-    pio.save_plan(p, tmp_path)
-    back = pio.load_plan(tmp_path / "plan.npz")
+    save_plan(p, tmp_path)
+    back = load_plan(tmp_path / "plan.npz")
     for name in p.ARRAYS:
         np.testing.assert_array_equal(getattr(back, name), getattr(p, name), err_msg=name)
     assert back.meta["status"] == p.meta["status"] and back.meta["friction"] == p.meta["friction"]
@@ -145,7 +146,7 @@ def test_cli_plan_writes_all_files_and_the_same_seed_gives_the_same_plan(flat, t
     assert "REACHED_GOAL" in text and "stance changes" in text and "QP solves" in text
     assert not [f for f in out.iterdir() if f.name.startswith(".plan-")]
     # the embedded default is flat_ground: planned again here, seed 0 gives the same plan
-    again, (_, p) = pio.load_plan(out), flat
+    again, (_, p) = load_plan(out), flat
     for name in p.ARRAYS:
         np.testing.assert_array_equal(getattr(again, name), getattr(p, name), err_msg=name)
 
@@ -209,7 +210,7 @@ def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
     out = tmp_path / "run"
     rc = cli.main(["plan", str(path), "--out", str(out), "-q", "--no-figure"])
     assert rc == cli.EXIT_PLAN_FAILED
-    back = pio.load_plan(out)
+    back = load_plan(out)
     assert not back.reached_goal and back.meta["status"] == "CALL_LIMIT", back.meta["status"]
     assert back.meta["n_steps"] == 1 and back.meta["n_layers"] == 1 and back.meta["n_posture_calls"] > 0, back.meta
     assert back.meta["search"]["max_posture_calls"] == 1
@@ -240,8 +241,8 @@ def test_balance_term_is_the_weighted_distance_of_the_com_outside_the_other_feet
     distance / √2 and the L1 distance outside it (a Euclidean distance), torso pushed
     back from flat_ground's start stance."""
     from vfi_jax import planner as pl
-    from vfi_jax.planner import Node
     from vfi_jax.robot import forward_kinematics
+    from vfi_jax.search import Node
     from vfi_jax.sim.validate import balance_margin
 
     sc = scm.with_search(scm.load_scenario("flat_ground"), balance_weight=2.0)

@@ -1,13 +1,14 @@
 """The RHCP search core and its backing-up rule on abstract graphs (no posture generator):
 each graph is a dict node → [(child, potential)], expanded lazily like the planner's
-layers, so every rule of ``planner.search`` is exercised in milliseconds."""
+layers, so every rule of ``search.search`` is exercised in milliseconds."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from vfi_jax.planner import Move, Node, PlanStatus, remaining_length, search
+from vfi_jax.planner import remaining_length
+from vfi_jax.search import Move, Node, PlanStatus, search
 
 
 def _run(graph, potentials, goal, horizon=1, max_backups=3, max_steps=50, timeout_s=float("inf"), root="r",

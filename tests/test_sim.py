@@ -17,8 +17,8 @@ from scipy.spatial import ConvexHull
 from conftest import contact_wrench_matrix
 from vfi_jax import cli
 from vfi_jax import environment as envm
-from vfi_jax import io as pio
 from vfi_jax import scenario as scm
+from vfi_jax.plan import save_plan
 from vfi_jax.sim.report import validate_plan
 from vfi_jax.sim.scene import load_sim_config, obstacle_solids, scene_to_mjcf
 from vfi_jax.sim.control import distribute_wrench
@@ -501,7 +501,7 @@ def test_friction_use_script_finds_no_friction_needed_on_flat_ground(short, tmp_
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
     sc, p = short
-    pio.save_plan(p, tmp_path / "plan")
+    save_plan(p, tmp_path / "plan")
     out = tmp_path / "f.json"
     assert script.main([str(tmp_path / "plan"), "--every", "10", "--out", str(out)]) == 0
     steps = json.loads(out.read_text())["plans"][0]["steps"]
@@ -524,7 +524,7 @@ def test_validate_and_render_commands(flat, tmp_path, capsys):
     assert mujoco.MjModel.from_xml_path(str(tmp_path / "ww.xml")).nu == 18
     assert cli.main(["export-scene", "no_such_scenario", "-o", str(tmp_path / "x.xml")]) == 2
     assert not (tmp_path / "x.xml").exists()
-    pio.save_plan(p, tmp_path / "plan")
+    save_plan(p, tmp_path / "plan")
     assert cli.main(["validate", str(tmp_path / "plan"), "--no-physics", "-q"]) == 0
     out = capsys.readouterr().out
     assert f"PASS {tmp_path / 'plan'}" in out and (tmp_path / "plan" / "validation.json").is_file()
@@ -560,7 +560,7 @@ def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, c
     assert script.main([str(tmp_path / "none"), "--out", str(tmp_path / "x.json")]) == 2
     sc, p = short
     for name in ("b-plan", "a-plan"):
-        pio.save_plan(p, tmp_path / "plans" / name)
+        save_plan(p, tmp_path / "plans" / name)
     out = tmp_path / "v.json"
     assert script.main([str(tmp_path / "plans"), "--no-physics", "--out", str(out)]) == 0
     d = json.loads(out.read_text())

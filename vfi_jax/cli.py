@@ -53,7 +53,7 @@ def _write_atomic(out: Path, text: str):
 
 def _load_plan_arg(path):
     """A plan directory or file; missing files are bad input (OSError → exit 2)."""
-    from vfi_jax.io import load_plan
+    from vfi_jax.plan import load_plan
 
     p = Path(path)
     if not p.exists():
@@ -143,9 +143,9 @@ class _Progress:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from vfi_jax.io import save_plan
-    from vfi_jax.plot import plot_plan
+    from vfi_jax.plan import save_plan
     from vfi_jax.planner import plan
+    from vfi_jax.plot import plot_plan
     from vfi_jax.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
@@ -168,6 +168,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from vfi_jax.scenario import MAX_HORIZON
+
     parser = argparse.ArgumentParser(
         prog="vfi-jax", description="Multi-contact posture generation with vector-field inequalities."
     )
@@ -182,8 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", default="flat_ground",
                    help="built-in scenario name (see `vfi-jax scenarios`) or a scenario YAML (default: flat_ground)")
     p.add_argument("--seed", type=int, default=0, help="seed of the start-pose draw (default 0)")
-    p.add_argument("--horizon", type=int, choices=range(1, 5), default=None, metavar="K",
-                   help="RHCP horizon 1-4 (default: the scenario's)")
+    p.add_argument("--horizon", type=int, choices=range(1, MAX_HORIZON + 1), default=None, metavar="K",
+                   help=f"RHCP horizon 1-{MAX_HORIZON} (default: the scenario's)")
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--no-figure", action="store_true", help="skip plan.png")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

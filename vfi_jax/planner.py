@@ -1,10 +1,13 @@
-"""Receding-horizon contact planning, RHCP (paper §5.2), around the batched posture generator.
+"""Receding-horizon contact planning, RHCP (paper §5.2): the glue of a scenario, the batched
+posture generator and the search rule (:mod:`vfi_jax.search`) → a :class:`~vfi_jax.plan.Plan`.
 
 From the current node (a stance and its witness posture) the planner expands every
 (foot, surface) pair within reach, with one batched :func:`vfi_jax.posture.expand` call
 per layer (all parents of the layer together), down to the horizon k. The horizon node
 whose witness posture has the lowest potential Φ wins; the first step of its branch is
-executed; the search repeats from there (subtrees already expanded are reused).
+executed; the search repeats from there (subtrees already expanded are reused). The rule
+— progress, deepening, sidestep, back up — and how a search ends are those of
+:func:`vfi_jax.search.search` (its module docstring; docs/planner.md).
 
 Potential of a node (m): Φ = Σ_feet L_f + w_t L_torso, where L is the remaining length of
 a guide polyline from the point (the foot centre of the stance, the witness torso
@@ -12,39 +15,26 @@ position): the distance to its closest point plus the arc length from there to t
 With ``balance_weight`` w_b > 0, Φ += w_b · how far (m) the witness CoM lies outside the
 support polygon of the stance's feet other than its slowest one (:func:`add_balance_term`).
 
-Backing-up rule (docs/planner.md). Every executed stance is remembered; a branch whose
-first step returns to a remembered stance is not admissible. At each node:
+The goal: the torso within ``tolerance`` of the goal position horizontally, and within
+``height_tolerance`` vertically where the scenario gives one; every foot in contact. The
+budgets: ``max_steps`` moves (``STEP_LIMIT``), ``max_posture_calls`` (``CALL_LIMIT``,
+checked between layers) and ``timeout_s`` of wall clock, not counting the compiles of the
+expand call (``TIMEOUT``; checked between layers and between the batches of a layer).
+Lifting and placing a foot counts as two stance changes, as in the paper.
 
-1. *progress* — the best admissible horizon node lowers Φ by at least ``progress_tol``:
-   execute its first step;
-2. *deepening* — otherwise, up to ``deepening`` times, search one layer deeper from the
-   same node and test for progress again;
-3. *sidestep* — otherwise, if an admissible branch exists, execute the first step of the
-   best one anyway (Φ may rise);
-4. *back up* — otherwise (every branch fails or revisits), retrace the last executed
-   step in reverse (it is a valid quasi-static motion backwards) to the previous node,
-   whose other branches are then considered.
+A node's stance is a *stance dict* of NumPy arrays (a :class:`~vfi_jax.posture.Stance`
+off the device): ``feet`` (6, 3) foot centres (m), ``normals`` (6, 3) outward unit normals,
+``in_contact`` (6,) bool, ``surface`` (6,) int (index into the scenario's surfaces, -1 none).
 
-Sidesteps and back-ups are "non-progress moves"; more than ``max_backups`` in a row end
-the plan with ``NO_PROGRESS``; a dead end at the start node ends it with ``DEAD_END``.
-Other endings: the goal (the torso within ``tolerance`` of the goal position
-horizontally, and within ``height_tolerance`` vertically where the scenario gives one;
-every foot in contact), ``STEP_LIMIT`` (``max_steps`` moves), ``CALL_LIMIT`` (``max_posture_calls``
-made: a budget of work, so unlike the wall clock it ends a plan at the same point on a
-busy or idle machine) and ``TIMEOUT`` (``timeout_s`` of wall clock, not counting the
-compiles of the expand call); the call budget is checked between layers, the clock also
-between the batches of a layer. Lifting and placing a foot counts as two stance changes, as in the paper.
-
-The search core :func:`search` works on any expansion function, so the rule is tested on
-abstract graphs as well as on scenarios.
+:func:`plan` takes a loaded :class:`~vfi_jax.scenario.Scenario`; names and paths are
+resolved at the edge (``vfi_jax.plan``, the CLI).
 """
 
 from __future__ import annotations
 
-import enum
 import time
-from dataclasses import dataclass, field
-from typing import Callable
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -53,197 +43,10 @@ import numpy as np
 from vfi_jax import machine
 from vfi_jax import posture as pm
 from vfi_jax import scenario as scm
+from vfi_jax.plan import Plan
+from vfi_jax.robot import forward_kinematics
+from vfi_jax.search import Move, Node, PlanStatus, search
 from vfi_jax.support import com_margin, support_polygons
-
-
-class PlanStatus(enum.IntEnum):
-    """How a plan ended (``Plan.status``)."""
-
-    REACHED_GOAL = 0
-    STEP_LIMIT = 1
-    TIMEOUT = 2
-    NO_PROGRESS = 3  # more than max_backups non-progress moves in a row
-    DEAD_END = 4  # no admissible branch and nothing to back up to
-    CALL_LIMIT = 5  # the posture-call budget (max_posture_calls) is spent
-
-
-class Move(enum.IntEnum):
-    """Kind of an executed step (``Plan.move``)."""
-
-    PROGRESS = 0
-    SIDESTEP = 1
-    BACKUP = 2
-
-
-# ---------------------------------------------------------------------------------
-# The search core (independent of the posture generator)
-# ---------------------------------------------------------------------------------
-
-
-@dataclass(eq=False)
-class Node:
-    """A node of the search tree. ``data`` is whatever the expansion attached (for the
-    posture planner: the PostureResult row that reached it); ``children`` is None until
-    the node is expanded."""
-
-    key: object
-    potential: float
-    data: object = None
-    parent: "Node | None" = None
-    depth: int = 0
-    children: list | None = None
-
-
-@dataclass
-class SearchTrace:
-    """What :func:`search` did: the executed moves (from-node, to-node, kind), the status,
-    and counters."""
-
-    status: PlanStatus
-    moves: list = field(default_factory=list)
-    layers: int = 0
-    expansions: int = 0
-
-
-def _frontier(node: Node, depth: int):
-    """Unexpanded nodes within ``depth`` layers below ``node`` (and ``node`` itself)."""
-    out, stack = [], [(node, 0)]
-    while stack:
-        n, d = stack.pop()
-        if d >= depth:
-            continue
-        if n.children is None:
-            out.append((n, d))
-        else:
-            stack.extend((c, d + 1) for c in n.children)
-    return out
-
-
-def _leaves(node: Node, depth: int, anywhere: bool = False):
-    """(first-step child, node, its depth) triples of the branches below ``node``: each
-    branch's leaf — where it reaches the horizon ``depth`` or where expansion found no
-    children — or, with ``anywhere``, every node of the branch within ``depth``."""
-    out = []
-    for c in node.children or []:
-        stack = [(c, 1)]
-        while stack:
-            n, d = stack.pop()
-            leaf = d >= depth or not n.children
-            if leaf or anywhere:
-                out.append((c, n, d))
-            if not leaf:
-                stack.extend((k, d + 1) for k in n.children)
-    return out
-
-
-def search(
-    root: Node,
-    expand: Callable[[list], None],
-    is_goal: Callable[[Node], bool],
-    horizon: int,
-    progress_tol: float,
-    max_backups: int,
-    max_steps: int,
-    timeout_s: float = float("inf"),
-    on_move: Callable[[Node, Node, Move], None] | None = None,
-    out_of_budget: Callable[[], bool] | None = None,
-    deepening: int = 0,
-    clock: Callable[[], float] = time.perf_counter,
-    target: str = "horizon",
-) -> SearchTrace:
-    """RHCP with the backing-up rule of the module docstring.
-
-    ``expand(nodes)`` sets ``children`` (a list, possibly empty) on every node given —
-    all of one layer in one call. ``out_of_budget()``, asked before each layer like the
-    timeout, ends the search with ``CALL_LIMIT`` once it returns True. Where no branch to
-    the horizon makes progress, the search looks one layer deeper, up to ``deepening``
-    layers beyond ``horizon``, before it sidesteps or backs up. ``timeout_s`` is measured
-    on ``clock`` (s; the planner's excludes compile time). ``target`` (``scenario.SEARCH_TARGETS``) picks
-    the node a branch is scored by: ``"horizon"``, its leaf (the paper's rule), or
-    ``"tree"``, its best node at any depth, a goal node first (the shallowest). Returns the
-    executed moves and the final status.
-    """
-    if target not in scm.SEARCH_TARGETS:
-        raise ValueError(f"target: expected one of {scm.SEARCH_TARGETS}, got {target!r}")
-    t0 = clock()
-
-    def score(branch):  # (first-step child, scored node, its depth) → sort key, lowest first
-        first, n, d = branch
-        if target == "horizon":
-            return (n.potential, first.potential)
-        if is_goal(n):  # "tree": goal nodes before all others, the shallowest first
-            return (0, d, 0.0, first.potential)
-        return (1, 0, n.potential, first.potential)
-
-    def late():
-        return clock() - t0 > timeout_s
-
-    trace = SearchTrace(PlanStatus.STEP_LIMIT)
-    visited = {root.key}
-    path = [root]  # executed nodes; backing up pops
-    non_progress = 0
-    while True:
-        node = path[-1]
-        if is_goal(node):
-            trace.status = PlanStatus.REACHED_GOAL
-            return trace
-        if len(trace.moves) >= max_steps:
-            trace.status = PlanStatus.STEP_LIMIT
-            return trace
-        # expand layer by layer down to the horizon (cached subtrees are reused); where the
-        # horizon finds no progress, look up to ``deepening`` layers further
-        for depth in range(horizon, horizon + deepening + 1):
-            for _ in range(depth):
-                if late():
-                    trace.status = PlanStatus.TIMEOUT
-                    return trace
-                if out_of_budget is not None and out_of_budget():
-                    trace.status = PlanStatus.CALL_LIMIT
-                    return trace
-                if depth == horizon:
-                    todo = [n for n, _ in _frontier(node, depth)]
-                else:  # deeper only below admissible first steps: the others cannot be chosen
-                    todo = [n for c in node.children or [] if c.key not in visited for n, _ in _frontier(c, depth - 1)]
-                if not todo:
-                    break
-                expand(todo)
-                trace.layers += 1
-                trace.expansions += len(todo)
-                if late():  # the expander may have stopped the layer at the deadline
-                    trace.status = PlanStatus.TIMEOUT
-                    return trace
-            branches = [b for b in _leaves(node, depth, anywhere=target == "tree") if b[0].key not in visited]
-            if not branches:
-                break  # nothing admissible: looking deeper cannot help
-            first, best, _ = min(branches, key=score)
-            progress = best.potential <= node.potential - progress_tol or (target == "tree" and is_goal(best))
-            kind = Move.PROGRESS if progress else Move.SIDESTEP
-            if kind == Move.PROGRESS:
-                break
-        if branches:
-            nxt = first
-        elif len(path) > 1:
-            kind, nxt = Move.BACKUP, path[-2]
-        else:
-            trace.status = PlanStatus.DEAD_END
-            return trace
-        non_progress = 0 if kind == Move.PROGRESS else non_progress + 1
-        if non_progress > max_backups:
-            trace.status = PlanStatus.NO_PROGRESS
-            return trace
-        trace.moves.append((node, nxt, kind))
-        if on_move is not None:
-            on_move(node, nxt, kind)
-        if kind == Move.BACKUP:
-            path.pop()
-        else:
-            visited.add(nxt.key)
-            path.append(nxt)
-
-
-# ---------------------------------------------------------------------------------
-# The posture-generator planner
-# ---------------------------------------------------------------------------------
 
 
 def remaining_length(p, waypoints):
@@ -278,7 +81,8 @@ def node_potential(sc: scm.Scenario, q, feet) -> float:
 
 
 def slowest_foot(sc: scm.Scenario, stance_np: dict) -> int:
-    """The contact foot of a stance with the most of its guide left (remaining length)."""
+    """The contact foot (an index 0–5) of a stance dict with the most of its guide left
+    (remaining length)."""
     left = feet_left(sc, np.asarray(stance_np["feet"]))
     return int(np.argmax(np.where(np.asarray(stance_np["in_contact"]), left, -np.inf)))
 
@@ -286,8 +90,6 @@ def slowest_foot(sc: scm.Scenario, stance_np: dict) -> int:
 @jax.jit
 def _coms(robot, q):
     """Whole-body CoM (B, 3) of configurations q (B, 25)."""
-    from vfi_jax.robot import forward_kinematics
-
     return jax.vmap(lambda x: forward_kinematics(robot, x).com)(q)
 
 
@@ -295,7 +97,8 @@ _INFEASIBLE = 0.1  # m: the balance term's distance where the other feet cannot 
 
 
 def add_balance_term(sc: scm.Scenario, nodes: list) -> None:
-    """Add Φ's balance term (``search.balance_weight`` w_b) to the nodes' potentials: w_b ·
+    """Add Φ's balance term (``search.balance_weight`` w_b) to the potentials of ``nodes``
+    (N nodes whose ``data`` has a witness ``q`` (25,) and a stance dict ``stance``): w_b ·
     max(0, d), d the signed distance (m, positive outside) of the witness posture's CoM to
     the support polygon of the stance's contact feet other than its slowest one — how far
     the robot has left the foot it must lift next behind. One batched call, padded to a
@@ -321,7 +124,8 @@ def add_balance_term(sc: scm.Scenario, nodes: list) -> None:
 
 
 def stance_key(stance_np: dict, resolution: float = 0.005):
-    """A hashable stance identity: surfaces and foot centres on a ``resolution`` grid (m)."""
+    """A hashable identity of a stance dict: its surfaces (6,) and foot centres (6, 3) on a
+    ``resolution`` grid (m)."""
     return (tuple(np.asarray(stance_np["surface"]).tolist()),
             tuple(np.round(np.asarray(stance_np["feet"]) / resolution).astype(int).ravel().tolist()))
 
@@ -338,10 +142,12 @@ def candidate_pairs(sc: scm.Scenario, feet) -> list[tuple[int, int]]:
 
 
 def _stance_np(st: pm.Stance) -> dict:
+    """The stance dict of a Stance (its arrays as NumPy)."""
     return {k: np.asarray(getattr(st, k)) for k in ("feet", "normals", "in_contact", "surface")}
 
 
 def _stack_stances(stances: list) -> pm.Stance:
+    """B stance dicts → one batched Stance (leading axis B)."""
     return pm.Stance(**{k: jnp.asarray(np.stack([s[k] for s in stances])) for k in stances[0]})
 
 
@@ -470,79 +276,25 @@ def _is_goal(sc: scm.Scenario):
     return goal
 
 
-@dataclass(frozen=True)
-class Plan:
-    """A motion plan (NumPy arrays; the schema of plan.npz / plan.json, docs/plan_format.md).
-
-    Per trajectory sample (T): ``q`` (T, 25), ``step`` (T,) index of the executed step the
-    sample belongs to (the start sample: 0), ``stage`` (T,) posture stage (0 lift,
-    1 shift, 2 transition, 3 place), ``foot_positions`` (T, 6, 3) foot centres (m), ``com`` (T, 3).
-    Per executed step (K): ``witness_q`` (K, 25), ``foot_of_interest`` (K,),
-    ``surface_of_interest`` (K,), ``move`` (K,) a :class:`Move`. Per stance (K + 1, the
-    start first): ``stance_points`` (K+1, 6, 3) contact points on the surfaces (m),
-    ``stance_in_contact``, ``stance_surface`` (index into ``surface_names``, -1 none),
-    ``stance_normals`` (K+1, 6, 3) outward unit normals of the contact surfaces.
-    ``meta`` holds the plan.json fields.
-    """
-
-    q: np.ndarray
-    step: np.ndarray
-    stage: np.ndarray
-    foot_positions: np.ndarray
-    com: np.ndarray
-    witness_q: np.ndarray
-    foot_of_interest: np.ndarray
-    surface_of_interest: np.ndarray
-    move: np.ndarray
-    stance_points: np.ndarray
-    stance_in_contact: np.ndarray
-    stance_surface: np.ndarray
-    stance_normals: np.ndarray
-    meta: dict
-
-    ARRAYS = ("q", "step", "stage", "foot_positions", "com", "witness_q", "foot_of_interest",
-              "surface_of_interest", "move", "stance_points", "stance_in_contact", "stance_surface",
-              "stance_normals")
-
-    @property
-    def status(self) -> PlanStatus:
-        return PlanStatus[self.meta["status"]]
-
-    @property
-    def reached_goal(self) -> bool:
-        return bool(self.meta["reached_goal"])
-
-    def first_steps(self, k: int) -> "Plan":
-        """The plan cut after its first ``k`` executed steps (1 ≤ k ≤ K): their samples, k
-        witnesses and moves, k + 1 stances — itself a valid plan, e.g. to replay the start
-        of a long one in physics. ``meta`` is copied with ``first_steps: k`` added; its
-        counts and status still describe the whole plan."""
-        K = len(self.witness_q)
-        if not 1 <= k <= K:
-            raise ValueError(f"first_steps: expected 1 ≤ k ≤ {K} (the plan's steps), got {k}")
-        rows = self.step < k
-        per_sample = ("q", "step", "stage", "foot_positions", "com")
-        per_step = ("witness_q", "foot_of_interest", "surface_of_interest", "move")
-        cut = {n: getattr(self, n)[rows] for n in per_sample}
-        cut.update({n: getattr(self, n)[:k] for n in per_step})
-        cut.update({n: getattr(self, n)[:k + 1] for n in self.ARRAYS if n not in cut})
-        return Plan(**cut, meta=dict(self.meta, first_steps=k))
-
-
-def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, progress=None, **overrides) -> Plan:
-    """Plan a scenario (a :class:`Scenario`, a built-in name or a YAML path) from the start
-    drawn with ``seed``. ``horizon`` and other ``SearchSettings`` fields given as keywords override the scenario's.
-    ``progress(info: dict)`` is called after every executed step. Returns a :class:`Plan`
-    (its ``status`` says how it ended; planning never raises on failure to plan)."""
-    sc = scenario if isinstance(scenario, scm.Scenario) else scm.load_scenario(scenario)
+def plan(sc: scm.Scenario, seed: int = 0, horizon: int | None = None, progress=None, **overrides) -> Plan:
+    """Plan the loaded scenario ``sc`` from the start drawn with ``seed``. ``horizon``
+    (1 to ``scenario.MAX_HORIZON``) and other ``SearchSettings`` fields given as keywords override the
+    scenario's. ``progress(info: dict)`` is called after every executed step. Returns a
+    :class:`Plan` (its ``status`` says how it ended; planning never raises on failure to
+    plan). Raises ``TypeError`` unless ``sc`` is a :class:`~vfi_jax.scenario.Scenario`
+    (``vfi_jax.plan`` also takes a built-in name or a YAML path) and ``ValueError`` on a
+    horizon outside 1 to ``MAX_HORIZON`` or an unknown ``target``."""
+    if not isinstance(sc, scm.Scenario):
+        raise TypeError(f"planner.plan: expected a loaded Scenario, got {type(sc).__name__} "
+                        "(vfi_jax.plan also takes a built-in name or a YAML path)")
     if horizon is not None:
         overrides["horizon"] = horizon
     if overrides:
         sc = scm.with_search(sc, **overrides)
-    if not 1 <= sc.search.horizon <= 4:
-        raise ValueError(f"horizon: expected 1–4, got {sc.search.horizon}")
-    if sc.search.horizon + sc.search.deepening > 4:  # never deeper than 4 layers in all
-        sc = scm.with_search(sc, deepening=4 - sc.search.horizon)
+    if not 1 <= sc.search.horizon <= scm.MAX_HORIZON:
+        raise ValueError(f"horizon: expected 1–{scm.MAX_HORIZON}, got {sc.search.horizon}")
+    if sc.search.horizon + sc.search.deepening > scm.MAX_HORIZON:  # never deeper than MAX_HORIZON layers in all
+        sc = scm.with_search(sc, deepening=scm.MAX_HORIZON - sc.search.horizon)
     q0 = scm.start_configuration(sc, seed)
     root = _node(sc, q0, _stance_np(scm.start_stance(sc, q0)))
     add_balance_term(sc, [root])
@@ -571,8 +323,8 @@ def plan(scenario="flat_ground", seed: int = 0, horizon: int | None = None, prog
 
 
 def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
-    from vfi_jax.robot import forward_kinematics
-
+    """The :class:`Plan` of a finished search: the executed steps' trajectories (a back-up
+    retraces its node's own step backwards), witnesses, stances and the plan.json fields."""
     robot = sc.robot
     radius = np.asarray(robot.foot_radius)
     qs, steps, stages = [root.data.q[None]], [np.zeros(1, int)], [np.zeros(1, int)]

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vfi_jax.planner import Plan
+from vfi_jax.plan import Plan
 
 
 def _support_vertices(plan: Plan, k: int, friction, params):
@@ -31,7 +31,7 @@ def plot_plan(plan: Plan, scenario, path, support_every: int = 1):
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
 
-    fig, axes = plt.subplots(1, 3, figsize=(16, 5.2), gridspec_kw=dict(width_ratios=[1.3, 1.3, 1]))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.2), gridspec_kw={"width_ratios": [1.3, 1.3, 1]})
     top, side, heights = axes
     colors = plt.cm.tab10(np.arange(6))
     for ax, (i, j), name in ((top, (0, 1), "top view (x, y)"), (side, (0, 2), "side view (x, z)")):

@@ -46,6 +46,7 @@ from vfi_jax import environment as envm
 from vfi_jax import guide as gm
 from vfi_jax import posture as pm
 from vfi_jax.robot import Robot, forward_kinematics, home_configuration, load_robot
+from vfi_jax.search import SEARCH_TARGETS
 
 DEFAULT_SCENARIO = "flat_ground"
 SCENARIO_DIR = ("scenarios",)
@@ -60,9 +61,6 @@ _SURFACE = cfg.Record({
 _PLANE = cfg.Record({"normal": _V3, "point": _V3})
 _FACE = cfg.Record({"normal": _V3, "point": _V3, "activation": cfg.Field(cfg.List(_PLANE), ())})
 _BOX = cfg.Record({"lower": _V3, "upper": _V3})
-# the node an RHCP branch is scored by: its horizon leaf (the paper's rule) or its best node
-# at any depth, goal nodes first (planner.search; docs/planner.md)
-SEARCH_TARGETS = ("horizon", "tree")
 _SEARCH_FIELDS = {
     "horizon": cfg.Field(cfg.Int(min=1), 1),
     "max_steps": cfg.Field(cfg.Int(min=1), 80),
@@ -107,6 +105,9 @@ SCENARIO_SCHEMA = cfg.Record({
     }),
     "search": cfg.Field(cfg.Record(_SEARCH_FIELDS), {k: f.default for k, f in _SEARCH_FIELDS.items()}),
 })
+
+
+MAX_HORIZON = 4  # the deepest RHCP search: horizon 1–MAX_HORIZON, horizon + deepening ≤ MAX_HORIZON layers
 
 
 @dataclass(frozen=True)

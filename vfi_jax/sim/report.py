@@ -12,8 +12,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from vfi_jax import io as pio
 from vfi_jax import scenario as scm
+from vfi_jax.plan import load_plan
 from vfi_jax.sim.replay import replay_checks
 from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 from vfi_jax.sim.validate import kinematic_checks
@@ -35,7 +35,7 @@ def validate_plan(plan, scenario=None, sim=None, physics=True, name=None) -> dic
     source = None
     if not hasattr(plan, "meta"):
         source = str(plan)
-        plan = pio.load_plan(plan)
+        plan = load_plan(plan)
     scenario = scenario if scenario is not None else plan_scenario(plan)
     sim = sim or load_sim_config()
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(scenario, sim))

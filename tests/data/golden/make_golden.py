@@ -2,7 +2,7 @@
 import json, subprocess, sys
 import numpy as np
 import vfi_jax
-from vfi_jax.planner import plan, Plan
+from vfi_jax import Plan, plan
 commit = subprocess.check_output(["git", "rev-parse", "HEAD"], text=True).strip()
 for name in ("flat_ground", "stepping_stones"):
     p = plan(name, seed=0, horizon=1)
