@@ -61,10 +61,12 @@ class Plan:
 
     @property
     def status(self) -> PlanStatus:
+        """How the plan ended (``meta["status"]``)."""
         return PlanStatus[self.meta["status"]]
 
     @property
     def reached_goal(self) -> bool:
+        """Whether the plan ended at the goal (``meta["reached_goal"]``)."""
         return bool(self.meta["reached_goal"])
 
     def first_steps(self, k: int) -> Plan:

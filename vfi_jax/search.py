@@ -144,6 +144,18 @@ def _grow(node: Node, depth: int, horizon: int, visited: set, expand, stopped, l
     return None
 
 
+def _score(branch, target: str, is_goal) -> tuple:
+    """The sort key (lowest first) of a branch (first-step child, scored node, its depth):
+    with ``target`` ``"horizon"`` the scored node's Φ, ties broken by the first step's; with
+    ``"tree"`` goal nodes before all others, the shallowest first, then Φ."""
+    first, n, d = branch
+    if target == "horizon":
+        return (n.potential, first.potential)
+    if is_goal(n):
+        return (0, d, 0.0, first.potential)
+    return (1, 0, n.potential, first.potential)
+
+
 def search(
     root: Node,
     expand: Callable[[list], None],
@@ -174,14 +186,6 @@ def search(
     if target not in SEARCH_TARGETS:
         raise ValueError(f"target: expected one of {SEARCH_TARGETS}, got {target!r}")
     t0 = clock()
-
-    def score(branch):  # (first-step child, scored node, its depth) → sort key, lowest first
-        first, n, d = branch
-        if target == "horizon":
-            return (n.potential, first.potential)
-        if is_goal(n):  # "tree": goal nodes before all others, the shallowest first
-            return (0, d, 0.0, first.potential)
-        return (1, 0, n.potential, first.potential)
 
     def late():
         return clock() - t0 > timeout_s
@@ -214,7 +218,7 @@ def search(
             branches = [b for b in _leaves(node, depth, anywhere=target == "tree") if b[0].key not in visited]
             if not branches:
                 break  # nothing admissible: looking deeper cannot help
-            first, best, _ = min(branches, key=score)
+            first, best, _ = min(branches, key=lambda b: _score(b, target, is_goal))
             progress = best.potential <= node.potential - progress_tol or (target == "tree" and is_goal(best))
             kind = Move.PROGRESS if progress else Move.SIDESTEP
             if kind == Move.PROGRESS:

@@ -48,8 +48,8 @@ def load_runs(path) -> list[dict]:
 
 
 def hdi(samples, prob: float = 0.95) -> tuple[float, float]:
-    """The narrowest interval holding ``prob`` of the samples (highest density interval
-    of a unimodal posterior)."""
+    """The narrowest interval (lo, hi) holding ``prob`` of the samples (S,) (any shape is
+    flattened): the highest density interval of a unimodal posterior."""
     x = np.sort(np.asarray(samples, float).ravel())
     n = len(x)
     k = max(1, int(np.floor(prob * n)))
@@ -108,8 +108,10 @@ def _model(y1, y2, mean, sd):
 
 def best(y1, y2, *, rope: float = 0.1, num_warmup: int = 1000, num_samples: int = 2000,
          num_chains: int = 2, seed: int = 0) -> Best:
-    """Sample the BEST posterior of two groups of observations (1-D, ≥ 2 values each,
-    finite). Raises ValueError on bad input. Same seed, same samples."""
+    """Sample the BEST posterior of two groups of observations y1 (N1,) and y2 (N2,)
+    (≥ 2 finite values each; other shapes are flattened). Returns ``num_chains ·
+    num_samples`` samples of each parameter. Raises ValueError on bad input. Same seed,
+    same samples."""
     from numpyro.infer import MCMC, NUTS
 
     y1, y2 = (np.asarray(y, float).ravel() for y in (y1, y2))
