@@ -6,7 +6,9 @@ equilibrium LP (scipy HiGHS). All plans of one scenario share one compiled ``exp
 
 from __future__ import annotations
 
+import json
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -134,6 +136,47 @@ def test_saved_plan_round_trips(flat, tmp_path):
         assert key in back.meta, key
     assert back.meta["versions"]["jax"] == jax.__version__
     assert back.meta["device"]["platform"] == jax.devices()[0].platform
+
+
+GOLDEN = Path(__file__).parent / "data" / "golden"
+
+
+def test_flat_ground_is_the_reference_plan_from_before_the_layout_redesign(flat):
+    """The plan of flat_ground, seed 0, horizon 1 (the scenario's) is the one planned at
+    00ace1c, before the module layout of issue 34 (tests/data/golden/make_golden.py): the
+    same status and step counts, every array within 1e-9."""
+    sc, p = flat
+    assert sc.search.horizon == 1
+    ref = json.loads((GOLDEN / "flat_ground_s0_h1.json").read_text())
+    for key in ("scenario", "seed", "horizon", "status", "n_steps", "n_stance_changes", "n_backups", "n_sidesteps",
+                "n_posture_calls", "n_qp_solves", "n_layers"):
+        assert p.meta[key] == ref[key], (key, p.meta[key], ref[key])
+    with np.load(GOLDEN / "flat_ground_s0_h1.npz") as z:
+        assert sorted(z.files) == sorted(p.ARRAYS)
+        for name in p.ARRAYS:
+            assert getattr(p, name).shape == z[name].shape, name
+            np.testing.assert_allclose(getattr(p, name), z[name], rtol=0, atol=1e-9, err_msg=name)
+
+
+def test_planner_plan_takes_a_loaded_scenario_and_vfi_jax_plan_also_a_name_or_a_path(flat):
+    """Names and paths are resolved at the edge: ``planner.plan`` refuses them (TypeError),
+    ``vfi_jax.plan`` loads them and plans the same as with the loaded scenario. One layer
+    each (the call budget ends the plans)."""
+    import vfi_jax
+
+    sc = flat[0]
+    for bad in ("flat_ground", scm._resolve("flat_ground", "scenarios"), None):
+        with pytest.raises(TypeError, match="expected a loaded Scenario"):
+            plan(bad, seed=0)
+    ref = vfi_jax.plan(sc, seed=0, max_posture_calls=1)
+    assert ref.meta["status"] == "CALL_LIMIT" and ref.meta["n_steps"] == 1
+    for given in ("flat_ground", str(scm._resolve("flat_ground", "scenarios"))):
+        p = vfi_jax.plan(given, seed=0, max_posture_calls=1)
+        assert p.meta["scenario"] == "flat_ground" and p.meta["status"] == ref.meta["status"], given
+        for name in p.ARRAYS:
+            np.testing.assert_array_equal(getattr(p, name), getattr(ref, name), err_msg=name)
+    with pytest.raises(ValueError, match="horizon: expected 1–4"):
+        vfi_jax.plan(sc, horizon=scm.MAX_HORIZON + 1)
 
 
 def test_cli_plan_writes_all_files_and_the_same_seed_gives_the_same_plan(flat, tmp_path, capsys):
