@@ -33,7 +33,7 @@ import statistics
 import subprocess
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 VARIANTS = ("library", "unjitted", "scalar_qmul", "scalar_qmul_unjitted")
@@ -165,7 +165,7 @@ def main():
             print(f"{variant:22s} {case:10s} trace {r['trace_s']:7.1f} s  lower {r['lower_s']:6.1f} s  "
                   f"compile {r['compile_s']:7.1f} s  ops {r['stablehlo_ops']:6d}  call {r['call_s']:7.3f} s",
                   flush=True)
-    info = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "dtype": "float64",
+    info = {"date": datetime.now(UTC).isoformat(timespec="seconds"), "dtype": "float64",
             **vm.machine(("vfi_jax", "jax", "jaxlib", "numpy"))}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w") as fh:

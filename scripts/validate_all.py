@@ -62,9 +62,9 @@ REPLAY = ("simulation", "torso_position", "torso_orientation", "contact_slip")
 def table(reports, root=None) -> str:
     """The markdown table of docs/validation.md (lengths in mm / cm as headed); plans are
     named by their path below ``root``."""
-    fmt = lambda v, scale, nd: "—" if v is None else f"{v * scale:.{nd}f}"  # noqa: E731
-    lines = ["| plan | controller | kinematic | balance margin (mm) | penetration beyond allowance (mm) | physics replay "
-             "| top torso speed (m/s) | torso error (cm) | torso angle (rad) | slip (mm) |",
+    fmt = lambda v, scale, nd: "—" if v is None else f"{v * scale:.{nd}f}"
+    lines = [("| plan | controller | kinematic | balance margin (mm) | penetration beyond allowance (mm) | physics replay "
+              "| top torso speed (m/s) | torso error (cm) | torso angle (rad) | slip (mm) |"),
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in reports:
         name = Path(r["plan"]).relative_to(root) if root else Path(r["plan"]).name

@@ -66,13 +66,13 @@ def test_console_script(tmp_path, bad_yaml):
     assert script, "vfi-jax console script not installed"
     good = subprocess.run(
         [script, "export-mjcf", str(CORIN), "-o", "corin.xml"],
-        cwd=tmp_path, capture_output=True, text=True, timeout=120,
+        cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False,
     )
     assert good.returncode == 0, good.stderr
     mujoco.MjModel.from_xml_path(str(tmp_path / "corin.xml"))
     bad = subprocess.run(
         [script, "export-mjcf", str(bad_yaml), "-o", "x.xml"],
-        cwd=tmp_path, capture_output=True, text=True, timeout=120,
+        cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False,
     )
     assert bad.returncode == 2
     assert "legs.L1.dh.a: expected 3 finite numbers, got 2" in bad.stderr

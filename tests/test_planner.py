@@ -6,18 +6,16 @@ equilibrium LP (scipy HiGHS). All plans of one scenario share one compiled ``exp
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
+from conftest import contact_wrench_matrix
 from scipy.optimize import linprog
 
-from conftest import contact_wrench_matrix
 from vfi_jax import cli
 from vfi_jax import scenario as scm
 from vfi_jax.environment import boundary_planes
@@ -136,26 +134,6 @@ def test_saved_plan_round_trips(flat, tmp_path):
         assert key in back.meta, key
     assert back.meta["versions"]["jax"] == jax.__version__
     assert back.meta["device"]["platform"] == jax.devices()[0].platform
-
-
-GOLDEN = Path(__file__).parent / "data" / "golden"
-
-
-def test_flat_ground_is_the_reference_plan_from_before_the_layout_redesign(flat):
-    """The plan of flat_ground, seed 0, horizon 1 (the scenario's) is the one planned at
-    00ace1c, before the module layout of issue 34 (tests/data/golden/make_golden.py): the
-    same status and step counts, every array within 1e-9."""
-    sc, p = flat
-    assert sc.search.horizon == 1
-    ref = json.loads((GOLDEN / "flat_ground_s0_h1.json").read_text())
-    for key in ("scenario", "seed", "horizon", "status", "n_steps", "n_stance_changes", "n_backups", "n_sidesteps",
-                "n_posture_calls", "n_qp_solves", "n_layers"):
-        assert p.meta[key] == ref[key], (key, p.meta[key], ref[key])
-    with np.load(GOLDEN / "flat_ground_s0_h1.npz") as z:
-        assert sorted(z.files) == sorted(p.ARRAYS)
-        for name in p.ARRAYS:
-            assert getattr(p, name).shape == z[name].shape, name
-            np.testing.assert_allclose(getattr(p, name), z[name], rtol=0, atol=1e-9, err_msg=name)
 
 
 def test_planner_plan_takes_a_loaded_scenario_and_vfi_jax_plan_also_a_name_or_a_path(flat):

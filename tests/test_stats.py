@@ -12,7 +12,7 @@ from scipy import stats as sps
 
 from vfi_jax.stats import best, hdi, load_runs
 
-FAST = dict(num_warmup=500, num_samples=1500, num_chains=1)
+FAST = {"num_warmup": 500, "num_samples": 1500, "num_chains": 1}
 
 
 def test_hdi_of_a_normal_sample_is_the_central_interval(rng):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from vfi_jax.config import ConfigError
 
@@ -121,7 +122,7 @@ class _Progress:
     """A progress bar on stderr: the fraction of the start potential Φ₀ removed so far."""
 
     def __init__(self, enabled: bool):
-        self.bar = None
+        self.bar: Any = None  # a tqdm bar once the first step is reported
         self.enabled = enabled
 
     def __call__(self, info: dict):

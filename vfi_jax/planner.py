@@ -310,7 +310,8 @@ def plan(sc: scm.Scenario, seed: int = 0, horizon: int | None = None, progress=N
                       "elapsed_s": time.perf_counter() - t0})
 
     s = sc.search
-    budget = None if s.max_posture_calls is None else (lambda: counters.posture_calls >= s.max_posture_calls)
+    limit = s.max_posture_calls
+    budget = None if limit is None else (lambda: counters.posture_calls >= limit)
 
     def clock():  # planning time: the timeout does not count compiling the expand call
         return time.perf_counter() - counters.compile_s
