@@ -29,8 +29,9 @@ import numpy as np
 from vfi_jax import machine as vm
 from vfi_jax import planner, qp
 from vfi_jax.config.scenario import builtin_scenarios, load_scenario
-from vfi_jax.io import save_plan
-from vfi_jax.scenario import SEARCH_TARGETS, with_params
+from vfi_jax.plan import save_plan
+from vfi_jax.scenario import with_params
+from vfi_jax.search import SEARCH_TARGETS
 
 
 def _summary(rows):

@@ -13,15 +13,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
+from conftest import contact_wrench_matrix
 from scipy.optimize import linprog
 
-from conftest import contact_wrench_matrix
 from vfi_jax import cli
-from vfi_jax import io as pio
 from vfi_jax import scenario as scm
 from vfi_jax.config import scenario as scfg
 from vfi_jax.environment import boundary_planes
-from vfi_jax.planner import Move, PlanStatus, plan
+from vfi_jax.plan import load_plan, save_plan
+from vfi_jax.planner import plan
+from vfi_jax.search import Move, PlanStatus
 
 K = 8  # friction-pyramid edges, the library's documented convention (docs/posture.md)
 
@@ -124,8 +125,8 @@ def test_first_steps_is_a_plan_of_its_own(flat):
 
 def test_saved_plan_round_trips(flat, tmp_path):
     _, p = flat
-    pio.save_plan(p, tmp_path)
-    back = pio.load_plan(tmp_path / "plan.npz")
+    save_plan(p, tmp_path)
+    back = load_plan(tmp_path / "plan.npz")
     for name in p.ARRAYS:
         np.testing.assert_array_equal(getattr(back, name), getattr(p, name), err_msg=name)
     assert back.meta["status"] == p.meta["status"] and back.meta["friction"] == p.meta["friction"]
@@ -134,6 +135,27 @@ def test_saved_plan_round_trips(flat, tmp_path):
         assert key in back.meta, key
     assert back.meta["versions"]["jax"] == jax.__version__
     assert back.meta["device"]["platform"] == jax.devices()[0].platform
+
+
+def test_planner_plan_takes_a_loaded_scenario_and_vfi_jax_plan_also_a_name_or_a_path(flat):
+    """Names and paths are resolved at the edge: ``planner.plan`` refuses them (TypeError),
+    ``vfi_jax.plan`` loads them and plans the same as with the loaded scenario. One layer
+    each (the call budget ends the plans)."""
+    import vfi_jax
+
+    sc = flat[0]
+    for bad in ("flat_ground", scm._resolve("flat_ground", "scenarios"), None):
+        with pytest.raises(TypeError, match="expected a loaded Scenario"):
+            plan(bad, seed=0)
+    ref = vfi_jax.plan(sc, seed=0, max_posture_calls=1)
+    assert ref.meta["status"] == "CALL_LIMIT" and ref.meta["n_steps"] == 1
+    for given in ("flat_ground", str(scm._resolve("flat_ground", "scenarios"))):
+        p = vfi_jax.plan(given, seed=0, max_posture_calls=1)
+        assert p.meta["scenario"] == "flat_ground" and p.meta["status"] == ref.meta["status"], given
+        for name in p.ARRAYS:
+            np.testing.assert_array_equal(getattr(p, name), getattr(ref, name), err_msg=name)
+    with pytest.raises(ValueError, match="horizon: expected 1–4"):
+        vfi_jax.plan(sc, horizon=scm.MAX_HORIZON + 1)
 
 
 def test_cli_plan_writes_all_files_and_the_same_seed_gives_the_same_plan(flat, tmp_path, capsys):
@@ -146,7 +168,7 @@ def test_cli_plan_writes_all_files_and_the_same_seed_gives_the_same_plan(flat, t
     assert "REACHED_GOAL" in text and "stance changes" in text and "QP solves" in text
     assert not [f for f in out.iterdir() if f.name.startswith(".plan-")]
     # the embedded default is flat_ground: planned again here, seed 0 gives the same plan
-    again, (_, p) = pio.load_plan(out), flat
+    again, (_, p) = load_plan(out), flat
     for name in p.ARRAYS:
         np.testing.assert_array_equal(getattr(again, name), getattr(p, name), err_msg=name)
 
@@ -210,7 +232,7 @@ def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
     out = tmp_path / "run"
     rc = cli.main(["plan", str(path), "--out", str(out), "-q", "--no-figure"])
     assert rc == cli.EXIT_PLAN_FAILED
-    back = pio.load_plan(out)
+    back = load_plan(out)
     assert not back.reached_goal and back.meta["status"] == "CALL_LIMIT", back.meta["status"]
     assert back.meta["n_steps"] == 1 and back.meta["n_layers"] == 1 and back.meta["n_posture_calls"] > 0, back.meta
     assert back.meta["search"]["max_posture_calls"] == 1
@@ -241,8 +263,8 @@ def test_balance_term_is_the_weighted_distance_of_the_com_outside_the_other_feet
     distance / √2 and the L1 distance outside it (a Euclidean distance), torso pushed
     back from flat_ground's start stance."""
     from vfi_jax import planner as pl
-    from vfi_jax.planner import Node
     from vfi_jax.robot import forward_kinematics
+    from vfi_jax.search import Node
     from vfi_jax.sim.validate import balance_margin
 
     sc = scm.with_search(scfg.load_scenario("flat_ground"), balance_weight=2.0)

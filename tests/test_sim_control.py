@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from vfi_jax import io as pio
+from vfi_jax.plan import save_plan
 from vfi_jax.sim.control import distribute_wrench, swing_offsets
 from vfi_jax.sim.replay import sample_times
 from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
@@ -189,7 +189,7 @@ def test_friction_use_script_finds_no_friction_needed_on_flat_ground(short, tmp_
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
     sc, p = short
-    pio.save_plan(p, tmp_path / "plan")
+    save_plan(p, tmp_path / "plan")
     out = tmp_path / "f.json"
     assert script.main([str(tmp_path / "plan"), "--every", "10", "--out", str(out)]) == 0
     steps = json.loads(out.read_text())["plans"][0]["steps"]

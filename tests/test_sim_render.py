@@ -6,7 +6,7 @@ from __future__ import annotations
 import mujoco
 
 from vfi_jax import cli
-from vfi_jax import io as pio
+from vfi_jax.plan import save_plan
 
 
 def test_validate_and_render_commands(flat, tmp_path, capsys):
@@ -15,7 +15,7 @@ def test_validate_and_render_commands(flat, tmp_path, capsys):
     assert mujoco.MjModel.from_xml_path(str(tmp_path / "ww.xml")).nu == 18
     assert cli.main(["export-scene", "no_such_scenario", "-o", str(tmp_path / "x.xml")]) == 2
     assert not (tmp_path / "x.xml").exists()
-    pio.save_plan(p, tmp_path / "plan")
+    save_plan(p, tmp_path / "plan")
     assert cli.main(["validate", str(tmp_path / "plan"), "--no-physics", "-q"]) == 0
     out = capsys.readouterr().out
     assert f"PASS {tmp_path / 'plan'}" in out and (tmp_path / "plan" / "validation.json").is_file()

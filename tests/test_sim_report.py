@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import mujoco
 
-from vfi_jax import io as pio
+from vfi_jax.plan import save_plan
 
 
 def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, capsys):
@@ -19,7 +19,7 @@ def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, c
     assert script.main([str(tmp_path / "none"), "--out", str(tmp_path / "x.json")]) == 2
     _, p = short
     for name in ("b-plan", "a-plan"):
-        pio.save_plan(p, tmp_path / "plans" / name)
+        save_plan(p, tmp_path / "plans" / name)
     out = tmp_path / "v.json"
     assert script.main([str(tmp_path / "plans"), "--no-physics", "--out", str(out)]) == 0
     d = json.loads(out.read_text())

@@ -10,13 +10,14 @@ from scipy.spatial import ConvexHull
 
 from vfi_jax import environment as envm
 from vfi_jax import scenario as scm
+from vfi_jax.config import scenario as scfg
 from vfi_jax.sim.scene import obstacle_solids, scene_to_mjcf
 from vfi_jax.sim.validate import qpos_of
 
 
-@pytest.mark.parametrize("name", scm.builtin_scenarios())
+@pytest.mark.parametrize("name", scfg.builtin_scenarios())
 def test_every_scenario_exports_a_scene_whose_start_touches_without_penetrating(name, sim):
-    sc = scm.load_scenario(name)
+    sc = scfg.load_scenario(name)
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, sim))
     assert model.nu == 18 and model.nq == 25
     for s, sname in zip(sc.surfaces, sc.surface_names):

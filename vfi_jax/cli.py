@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from vfi_jax.config import ConfigError
 
@@ -53,7 +54,7 @@ def _write_atomic(out: Path, text: str):
 
 def _load_plan_arg(path):
     """A plan directory or file; missing files are bad input (OSError → exit 2)."""
-    from vfi_jax.io import load_plan
+    from vfi_jax.plan import load_plan
 
     p = Path(path)
     if not p.exists():
@@ -121,7 +122,7 @@ class _Progress:
     """A progress bar on stderr: the fraction of the start potential Φ₀ removed so far."""
 
     def __init__(self, enabled: bool):
-        self.bar = None
+        self.bar: Any = None  # a tqdm bar once the first step is reported
         self.enabled = enabled
 
     def __call__(self, info: dict):
@@ -143,10 +144,10 @@ class _Progress:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from vfi_jax.io import save_plan
-    from vfi_jax.plot import plot_plan
+    from vfi_jax.plan import save_plan
     from vfi_jax.planner import plan
     from vfi_jax.config.scenario import load_scenario
+    from vfi_jax.plot import plot_plan
 
     sc = load_scenario(args.scenario)
     out = Path(args.out)

@@ -27,12 +27,9 @@ from vfi_jax import guide as gm
 from vfi_jax import posture as pm
 from vfi_jax.config import ConfigError
 from vfi_jax.robot import Robot, forward_kinematics, home_configuration
+from vfi_jax.search import SEARCH_TARGETS
 
 MAX_HORIZON = 4  # the deepest search: horizon k ∈ 1 … MAX_HORIZON, horizon + deepening ≤ MAX_HORIZON
-
-# the node an RHCP branch is scored by: its horizon leaf (the paper's rule) or its best node
-# at any depth, goal nodes first (planner.search; docs/planner.md)
-SEARCH_TARGETS = ("horizon", "tree")
 
 
 @dataclass(frozen=True)
