@@ -1,4 +1,4 @@
-"""Random posture-like QPs and a NumPy reference solve, shared by tests/test_qp.py and
+"""Random posture-like QPs and a NumPy reference solve, shared by the QP tests and
 scripts/bench_qp.py (NumPy only; the reference needs the test extra, qpsolvers).
 
 The family mimics the posture generator's QP (paper eqs. 6, 7, 12, 13): n = 25 velocities,
@@ -47,18 +47,19 @@ def random_posture_qps(rng, batch, n=25, m=64, n_soft=48, k=6):
 
 
 def take(problems, i):
-    """Problem i of a batch dict (or a slice of it)."""
+    """Problem i of a batch dict (or a slice of it): each array's leading axis indexed."""
     return {key: v[i] for key, v in problems.items()}
 
 
 def posture_cost(p, qd, s):
-    """‖J q̇ + e‖² + λ²‖q̇‖² + α²‖s‖² of one problem p (eq. 6–7)."""
+    """‖J q̇ + e‖² + λ²‖q̇‖² + α²‖s‖² of one problem p (eq. 6–7); qd (n,), s (m,)."""
     return float(np.sum((p["J"] @ qd + p["e"]) ** 2) + p["lam"] ** 2 * qd @ qd
                  + p["alpha"] ** 2 * s @ s)
 
 
 def posture_violation(p, qd, s):
-    """Max violation of W q̇ ≤ w + s, 0 ≤ s ≤ s_max, bounds (13), equality (12)."""
+    """Max violation of W q̇ ≤ w + s, 0 ≤ s ≤ s_max, bounds (13), equality (12) of one problem
+    p; qd (n,), s (m,)."""
     parts = [p["W"] @ qd - s - p["w"], -s, s - np.maximum(p["s_max"], 0), p["qd_min"] - qd,
              qd - p["qd_max"], np.abs(p["a_eq"] @ qd - p["b_eq"])]
     return float(max(np.max(np.maximum(v, 0), initial=0.0) for v in parts))
@@ -67,7 +68,8 @@ def posture_violation(p, qd, s):
 def posture_dense(p):
     """One posture problem as (P, q, G, h, A, b, lb, ub) in x = (q̇, s_soft), the hard-row
     slacks dropped (qpsolvers form: ½xᵀPx + qᵀx, Gx ≤ h, Ax = b, lb ≤ x ≤ ub); also E with
-    s = E x[n:]."""
+    s = E x[n:]. With k soft rows, N = n + k: P (N, N), q (N,), G (m, N), h (m,), A (p, N),
+    b (p,), lb, ub (N,), E (m, k)."""
     J, W, s_max = p["J"], p["W"], p["s_max"]
     n, m = J.shape[1], W.shape[0]
     soft = np.flatnonzero(s_max > 0)
@@ -86,7 +88,7 @@ def posture_dense(p):
 
 
 def reference_posture(p, feas_tol=1e-10):
-    """Reference optimum of one posture problem: (q̇, s, cost, solver name).
+    """Reference optimum of one posture problem: (q̇ (n,), s (m,), cost, solver name).
 
     Tries quadprog (dual active set, exact), then DAQP and Clarabel at tight tolerances,
     keeping the cheapest solution that violates nothing by more than feas_tol. Raises if

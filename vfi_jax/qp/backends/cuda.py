@@ -1,27 +1,30 @@
-"""The posture QP's interior-point method as one CUDA kernel, one warp per problem (XLA FFI).
+"""Backend ``"cuda"``: the posture QP's interior-point method as one CUDA kernel, one warp per
+problem (XLA FFI).
 
-``vfi_jax.qp_kernel`` runs ``qp._IPM`` for the posture structure as one fused Pallas
-(Triton) program per problem; ``csrc/qp_ipm.cu`` is the same method, ported step for step,
-as a CUDA kernel in which one warp solves one problem: each lane holds one velocity and
-⌈m/32⌉ rows, W, A and each iteration's Cholesky factor sit in the warp's shared memory (H
-is read from global memory), the Newton matrix's product Wᵀ diag(ω) W is formed on the
-FP64 tensor cores and factored in registers (lane i holds row i), and every reduction is a
-butterfly of warp shuffles. Each warp stops at its own convergence. docs/qp.md ("The CUDA
-kernel") gives its speed on an H100 against the XLA path, and its agreement with it.
+The ``"pallas"`` backend (``vfi_jax.qp.backends.pallas``) runs ``ipm.IPM`` for the posture
+structure as one fused Pallas (Triton) program per problem; ``vfi_jax/qp/csrc/qp_ipm.cu`` is
+the same method, ported step for step, as a CUDA kernel in which one warp solves one
+problem: each lane holds one velocity and ⌈m/32⌉ rows, W, A and each iteration's Cholesky
+factor sit in the warp's shared memory (H is read from global memory), the Newton matrix's
+product Wᵀ diag(ω) W is formed on the FP64 tensor cores and factored in registers (lane i
+holds row i), and every reduction is a butterfly of warp shuffles. Each warp stops at its
+own convergence. docs/qp.md ("The CUDA kernel") gives its speed on an H100 against the XLA
+path, and its agreement with it.
 
 The shared library is built on first use with ``nvcc`` (on PATH, or ``$CUDA_HOME/bin``):
 ``-O3 -arch=sm_90`` with no fast math (the float64 accuracy), against the XLA FFI headers of
 the installed jax (``jax.ffi.include_dir()``), one library per configuration (n velocities,
-compiled in; rows per lane; equalities; the settings below), cached under ``$VFI_JAX_CACHE`` or ``~/.cache/vfi_jax`` keyed by a hash of
-the source, the flags, nvcc's version and jax's version. ptxas's resource report
+compiled in; rows per lane; equalities; the settings below; ``IPMSettings.shift_growth``),
+cached under ``$VFI_JAX_CACHE`` or ``~/.cache/vfi_jax`` keyed by a hash of the source, the
+flags, nvcc's version and jax's version. ptxas's resource report
 (registers, spills, shared memory) is kept beside it (``ptxas_report``). The library is
 loaded with ctypes and its handlers registered with ``jax.ffi.register_ffi_target`` for
 the CUDA platform; ``solve`` calls them with ``jax.ffi.ffi_call`` (vmappable: the batch
 axes are the kernel's problems).
 
-Chosen in ``qp.solve_posture_qp`` by ``backend="cuda"`` (the posture QP only, no
-``restart``); measurements and the agreement with the XLA path are in docs/qp.md ("The
-CUDA kernel").
+Chosen in ``solve_posture_qp`` by ``backend="cuda"`` (the posture QP only, no ``restart``);
+the method's other constants (``IPMSettings``) are FFI attributes of each call. Measurements
+and the agreement with the XLA path are in docs/qp.md ("The CUDA kernel").
 """
 
 from __future__ import annotations
@@ -39,7 +42,10 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
-SOURCE = Path(__file__).parent / "csrc" / "qp_ipm.cu"
+from vfi_jax.qp.kkt import Posture, Problem, Solution
+from vfi_jax.qp.settings import IPMSettings
+
+SOURCE = Path(__file__).parent.parent / "csrc" / "qp_ipm.cu"
 FLAGS = ("-O3", "-arch=sm_90", "-std=c++17", "-shared", "-Xcompiler", "-fPIC", "-Xptxas", "-v")
 # build and launch settings, read when a call is traced (docs/qp.md, "The CUDA kernel")
 WARPS = 1  # warps (problems) per thread block (measured: 1 faster than 2 at the register cap 168)
@@ -85,9 +91,9 @@ def _cache_dir() -> Path:
     return Path(root) / "qp_cuda"
 
 
-def _config(n: int, m: int, p: int) -> tuple[int, int, int]:
+def build_config(n: int, m: int, p: int) -> tuple[int, int, int]:
     """(n, rows per lane MR, padded equalities P) of a build for n velocities, m rows and p
-    equalities (n is compiled in: every loop over the velocities unrolls)."""
+    equalities (n is compiled in: the loops over the velocities have constant bounds)."""
     if n > 32:
         raise ValueError(f"backend 'cuda' supports at most 32 velocities, got {n}")
     if p > MAX_P:
@@ -95,24 +101,35 @@ def _config(n: int, m: int, p: int) -> tuple[int, int, int]:
     return n, max(1, -(-m // 32)), 1 if p <= 1 else 2 if p == 2 else 4
 
 
-def build(n: int, mr: int, p: int, h_shared: bool = False, maxrreg: int | None = None) -> Path:
+def defines(n: int, mr: int, p: int, h_shared: bool = False, maxrreg: int | None = None,
+            shift_growth: float = IPMSettings.shift_growth) -> tuple[str, ...]:
+    """nvcc's defines (and register cap) of a build: n velocities, MR rows per lane, P
+    equalities, H in shared memory or not, a register cap or none, and the dynamic shift's
+    factor (``IPMSettings.shift_growth``, compiled in)."""
+    out = (f"-DQP_N={n}", f"-DQP_MR={mr}", f"-DQP_P={p}", f"-DQP_H_SHARED={int(h_shared)}",
+           f"-DQP_SHIFT_GROWTH={float(shift_growth)!r}")
+    if maxrreg:
+        out += (f"-DQP_MAXRREG={int(maxrreg)}", f"-maxrregcount={int(maxrreg)}")
+    return out
+
+
+def build(n: int, mr: int, p: int, h_shared: bool = False, maxrreg: int | None = None,
+          shift_growth: float = IPMSettings.shift_growth) -> Path:
     """The shared library for n velocities, MR rows per lane and P equalities (H in shared
-    memory or not; a register cap or none), compiled if not cached. Its ptxas report is
-    ``<library>.ptxas.txt``."""
+    memory or not; a register cap or none; the shift's factor), compiled if not cached. Its
+    ptxas report is ``<library>.ptxas.txt``."""
     compiler = nvcc()
     version = subprocess.run([compiler, "--version"], capture_output=True, text=True).stdout
     include = jax.ffi.include_dir()
-    defines = (f"-DQP_N={n}", f"-DQP_MR={mr}", f"-DQP_P={p}", f"-DQP_H_SHARED={int(h_shared)}")
-    if maxrreg:
-        defines += (f"-DQP_MAXRREG={int(maxrreg)}", f"-maxrregcount={int(maxrreg)}")
-    key = hashlib.sha256("\0".join([SOURCE.read_text(), *FLAGS, *defines, version, jax.__version__,
+    flags = defines(n, mr, p, h_shared, maxrreg, shift_growth)
+    key = hashlib.sha256("\0".join([SOURCE.read_text(), *FLAGS, *flags, version, jax.__version__,
                                     include]).encode()).hexdigest()[:16]
     out = _cache_dir() / f"qp_ipm_n{n}_mr{mr}_p{p}_h{int(h_shared)}_r{maxrreg or 0}_{key}.so"
     if out.exists():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(f".{os.getpid()}.tmp")
-    cmd = [compiler, *FLAGS, *defines, "-I", include, "-o", str(tmp), str(SOURCE)]
+    cmd = [compiler, *FLAGS, *flags, "-I", include, "-o", str(tmp), str(SOURCE)]
     run = subprocess.run(cmd, capture_output=True, text=True)
     report = out.with_name(out.name + ".ptxas.txt")
     report.write_text(" ".join(cmd) + "\n" + run.stdout + run.stderr)
@@ -126,56 +143,65 @@ def ptxas_report(n: int = 25, m: int = 64, p: int = 1, h_shared: bool | None = N
                  maxrreg: int | None | str = "default") -> str:
     """ptxas's resource report (registers, spills, stack) of the build for n velocities, m
     rows, p equalities (the module's settings unless given)."""
-    so = build(*_config(n, m, p), H_SHARED if h_shared is None else h_shared,
+    so = build(*build_config(n, m, p), H_SHARED if h_shared is None else h_shared,
                MAXRREG if maxrreg == "default" else maxrreg)
     return so.with_name(so.name + ".ptxas.txt").read_text()
 
 
 @functools.cache
-def _targets(n: int, mr: int, p: int, h_shared: bool = False, maxrreg: int | None = None) -> dict:
-    """Load the library of a configuration and register its handlers: dtype → target name."""
-    lib = ctypes.cdll.LoadLibrary(str(build(n, mr, p, h_shared, maxrreg)))
+def ffi_targets(n: int, mr: int, p: int, h_shared: bool = False, maxrreg: int | None = None,
+                shift_growth: float = IPMSettings.shift_growth) -> dict:
+    """Load the library of a configuration (``build``'s arguments) and register its handlers:
+    dtype → target name."""
+    lib = ctypes.cdll.LoadLibrary(str(build(n, mr, p, h_shared, maxrreg, shift_growth)))
     names = {}
     for dtype, sym in ((jnp.float64, "qp_ipm_f64"), (jnp.float32, "qp_ipm_f32")):
-        name = f"vfi_jax_qp_ipm_n{n}_mr{mr}_p{p}_h{int(h_shared)}_r{maxrreg or 0}_{sym[-3:]}"
+        name = f"vfi_jax_qp_ipm_n{n}_mr{mr}_p{p}_h{int(h_shared)}_r{maxrreg or 0}_g{shift_growth:g}_{sym[-3:]}"
         jax.ffi.register_ffi_target(name, jax.ffi.pycapsule(getattr(lib, sym)), platform="CUDA")
         names[jnp.dtype(dtype)] = name
     return names
 
 
-def solve(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
-    """``qp._ipm`` for one posture problem (``qp._Posture`` kkt, rows and bounds as there),
-    by the CUDA kernel; the arguments and returns of ``qp_kernel.solve``: (x, y, z_u, z_l,
-    iterations, status). Vmapped, the batch axes become the kernel's problems.
+def check(kkt, settings: IPMSettings) -> None:
+    """A ValueError unless the problem has the posture structure and no restart is asked
+    for (this backend's limits; checked before anything is built)."""
+    if not isinstance(kkt, Posture) or settings.restart:
+        raise ValueError("backend 'cuda' solves solve_posture_qp's problems, without restart")
 
-    kkt.H (n, n), kkt.W (m, n), kkt.soft, kkt.p_s (m,); q (n + m,) (its slack part is 0);
-    A (p, n + m) (0 on the slacks), b (p,); lo, hi (m + n + m,): rows, velocities, slacks;
-    x0 (n + m,) or None (cold start); obj0 the objective's constant. n ≤ 32, p ≤ 4.
+
+def solve(kkt: Posture, problem: Problem, settings: IPMSettings) -> Solution:
+    """Solve one posture problem by the CUDA kernel: the arguments and ``Solution`` of the
+    ``"pallas"`` backend's ``solve`` (resolved ``settings``: tol, max_iter; the method's
+    constants). Vmapped, the batch axes become the kernel's problems.
+
+    kkt.H (n, n), kkt.W (m, n), kkt.soft, kkt.p_s (m,); problem.q (n + m,) (its slack part
+    is 0); A (p, n + m) (0 on the slacks), b (p,); lo, hi (m + n + m,): rows, velocities,
+    slacks; x0 (n + m,) or None (cold start); obj0 the objective's constant. n ≤ 32, p ≤ 4.
     """
-    from vfi_jax import qp  # its constants (qp imports this module lazily)
-
+    check(kkt, settings)
     if not has_gpu():
         raise RuntimeError("backend='cuda' needs a CUDA GPU; jax has none")
+    q, A, b, lo, hi, x0 = problem.q, problem.A, problem.b, problem.lo, problem.hi, problem.x0
     H, p_s, W, soft = kkt.H, kkt.p_s, kkt.W, kkt.soft
     n, m, p = H.shape[-1], W.shape[0], b.shape[0]
     dtype = jnp.dtype(q.dtype)
-    _, mr, P = _config(n, m, p)
-    target = _targets(n, mr, P, bool(H_SHARED), MAXRREG)[dtype]
+    _, mr, P = build_config(n, m, p)
+    target = ffi_targets(n, mr, P, bool(H_SHARED), MAXRREG, settings.shift_growth)[dtype]
     A_n = jnp.zeros((P, n), dtype).at[:p].set(A[:, :n])
     b_p = jnp.zeros((P,), dtype).at[:p].set(b)
     eps = float(jnp.finfo(dtype).eps)
-    theta = qp._THETA_WARM if x0 is not None else qp._THETA_COLD
+    theta = settings.theta(x0 is not None)
     attrs = dict(
-        tol=np.float64(tol), max_iter=np.int32(max_iter), warm=np.int32(x0 is not None),
-        reg=np.float64(eps**0.75), delta=np.float64(eps**0.625),
-        max_shift=np.float64(qp._MAX_SHIFT_SQRT_EPS * eps**0.5 if dtype == jnp.float64 else 0.0),
-        tol_inf=np.float64(min(1e3 * tol, 1e-3)), theta=np.float64(theta), theta2=np.float64(theta**2),
-        first_shift=np.float64(qp._FIRST_SHIFT_EPS * eps), step_fraction=np.float64(qp._STEP_FRACTION),
-        warps=np.int32(WARPS))
+        tol=np.float64(settings.tol), max_iter=np.int32(settings.max_iter), warm=np.int32(x0 is not None),
+        reg=np.float64(settings.reg(eps)), delta=np.float64(settings.delta(eps)),
+        max_shift=np.float64(settings.max_shift(dtype)), tol_inf=np.float64(settings.tol_inf()),
+        theta=np.float64(theta), theta2=np.float64(theta**2), first_shift=np.float64(settings.first_shift(eps)),
+        step_fraction=np.float64(settings.step_fraction), warps=np.int32(WARPS))
     x0 = jnp.zeros((n + m,), dtype) if x0 is None else x0
     out_types = (jax.ShapeDtypeStruct((n + m,), dtype), jax.ShapeDtypeStruct((P,), dtype),
                  jax.ShapeDtypeStruct((2 * m + n,), dtype), jax.ShapeDtypeStruct((), jnp.int32),
                  jax.ShapeDtypeStruct((), jnp.int32))
     call = jax.ffi.ffi_call(target, out_types, vmap_method="broadcast_all")
-    x, y, zc, it, status = call(H, q[:n], W, soft, p_s, A_n, b_p, lo, hi, x0, jnp.asarray(obj0, dtype), **attrs)
-    return x, y[:p], jnp.maximum(zc, 0), jnp.maximum(-zc, 0), it, status
+    x, y, zc, it, status = call(H, q[:n], W, soft, p_s, A_n, b_p, lo, hi, x0, jnp.asarray(problem.obj0, dtype),
+                                **attrs)
+    return Solution(x=x, y=y[:p], z_u=jnp.maximum(zc, 0), z_l=jnp.maximum(-zc, 0), iterations=it, status=status)

@@ -1,14 +1,15 @@
-"""The posture QP's interior-point method as one fused Pallas kernel per problem.
+"""Backend ``"pallas"``: the posture QP's interior-point method as one fused Pallas kernel
+per problem.
 
-``vfi_jax.qp``'s interior-point core (``qp._IPM`` with the ``qp._Posture`` structure) is
-written in XLA operations: under ``vmap`` each of its operations is one kernel over the
+The interior-point method (``vfi_jax.qp.ipm.IPM`` with the ``kkt.Posture`` structure) is,
+on the XLA backend, written in XLA operations: under ``vmap`` each of its operations is one kernel over the
 whole batch, so an iteration is some thirty kernels and library calls that each read and
 write the whole batch's state from memory (docs/qp.md, "Where the time goes"). Here the
 same iteration runs inside one kernel, one program per problem, from the first iterate to
 the status: the problem's data and iterate stay on chip, and each program stops at its own
 convergence, so no lane waits for the slowest one (no compaction needed).
 
-The algorithm is ``qp._IPM``'s step for step — the same start, Mehrotra predictor-corrector,
+The algorithm is ``ipm.IPM``'s step for step — the same start, Mehrotra predictor-corrector,
 stopping and infeasibility tests, shifted retries of a non-finite step and the saved iterate
 — with two differences of form, not of method:
 
@@ -24,16 +25,21 @@ stopping and infeasibility tests, shifted retries of a non-finite step and the s
   in float64 on an H100: docs/qp.md, "The fused kernel".)
 
 On a GPU the kernel is lowered by Pallas to Triton; on a CPU it runs in Pallas's interpret
-mode (slow: for tests). Chosen in ``qp.solve_posture_qp`` by ``backend="pallas"``;
+mode (slow: for tests). Chosen in ``solve_posture_qp`` by ``backend="pallas"`` (the posture
+QP only, no ``restart``); its constants come from ``IPMSettings`` as the XLA path's do;
 measurements and the agreement with the XLA path are in docs/qp.md ("The fused kernel").
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
 import jax.numpy as jnp
+
+from vfi_jax.qp.kkt import Posture, Problem, Solution, Status
+from vfi_jax.qp.settings import IPMSettings
 
 NUM_WARPS = 2  # warps per program (Triton): measured on an H100, docs/qp.md ("The fused kernel")
 
@@ -104,14 +110,11 @@ def _cho_solve(L, r, n):
 
 def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_ref, lov_ref, hiv_ref,
             los_ref, his_ref, x0q_ref, x0s_ref, scal_ref,
-            xq_ref, xs_ref, y_ref, zr_ref, zv_ref, zs_ref, info_ref, *, n, tol, max_iter, warm):
+            xq_ref, xs_ref, y_ref, zr_ref, zv_ref, zs_ref, info_ref, *, n, settings: IPMSettings, warm):
     """One problem (one program): refs hold its padded data (see ``solve``); writes the
     final iterate, its signed row multipliers per group and [iterations, status]."""
-    from vfi_jax import qp  # its constants and statuses (qp imports this module)
-
-    S = qp.Status
-    SOLVED, MAX_ITER, P_INF, D_INF, NUM_ERR = (int(v) for v in (S.SOLVED, S.MAX_ITER, S.PRIMAL_INFEASIBLE,
-                                                             S.DUAL_INFEASIBLE, S.NUMERICAL_ERROR))
+    SOLVED, MAX_ITER, P_INF, D_INF, NUM_ERR = (int(v) for v in (
+        Status.SOLVED, Status.MAX_ITER, Status.PRIMAL_INFEASIBLE, Status.DUAL_INFEASIBLE, Status.NUMERICAL_ERROR))
     # loaded once and held for every iteration: loading W, H and A at each use instead (to
     # free registers) measured 4–7× slower relative to the XLA path (docs/qp.md, "The fused kernel")
     H, q, W, soft, p_s = H_ref[...], q_ref[...], W_ref[...], soft_ref[...], ps_ref[...]
@@ -122,9 +125,10 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
     dtype = q.dtype
     zero = jnp.zeros((), dtype)
     eps = float(jnp.finfo(dtype).eps)
-    reg, delta = eps**0.75, eps**0.625
-    max_shift = qp._MAX_SHIFT_SQRT_EPS * eps**0.5 if dtype == jnp.float64 else 0.0
-    tol_inf = min(1e3 * tol, 1e-3)
+    reg, delta = settings.reg(eps), settings.delta(eps)
+    max_shift = settings.max_shift(dtype)
+    tol, max_iter = settings.tol, settings.max_iter  # a float and an int (``solve``)
+    tol_inf = settings.tol_inf()
     inf = jnp.inf
     up = tuple(h < inf for h in hi)
     dn = tuple(v > -inf for v in lo)
@@ -133,7 +137,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
     n_act = jnp.maximum(sum(jnp.sum(u.astype(dtype)) + jnp.sum(d.astype(dtype)) for u, d in zip(up, dn)), 1)
     q_scale = jnp.maximum(eps, _norm(q))
 
-    # products with the structure (qp._Posture): x = (q̇, s), Cx = W q̇ − soft·s
+    # products with the structure (kkt.Posture): x = (q̇, s), Cx = W q̇ − soft·s
     Wx = lambda v: jnp.sum(W * v[None, :], axis=1)  # noqa: E731  (M,)
     WTz = lambda z: jnp.sum(W * z[:, None], axis=0)  # noqa: E731  (N,)
     Hx = lambda v: jnp.sum(H * v[None, :], axis=1)  # noqa: E731
@@ -143,7 +147,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
     gmap = lambda f, *gs: tuple(f(*a) for a in zip(*gs))  # noqa: E731
 
     def factor(d, shift):
-        """qp._IPM.factor with qp._Posture.factor: returns solve(r1q, r1s, w, r2) →
+        """ipm.IPM.factor with kkt.Posture.factor: returns solve(r1q, r1s, w, r2) →
         (dq, ds, dy, dg) for the regularised Newton system (d: Z/T per row group)."""
         d_c, d_q, d_s = d[0], d[1], d[2] + reg
         sigma = p_s + soft * d_c + d_s
@@ -168,7 +172,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
         return solve
 
     def residuals(st):
-        """qp._IPM.residuals: (r_dq, r_ds, r_e, r_u, r_l, gap, status)."""
+        """ipm.IPM.residuals: (r_dq, r_ds, r_e, r_u, r_l, gap, status)."""
         xq, xs, y, zu, zl, tu, tl = st
         gx = g(xq, xs)
         Pq, Ps = Hx(xq), p_s * xs
@@ -204,7 +208,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
         return r_dq, r_ds, r_e, r_u, r_l, gap, status.astype(jnp.int32)
 
     def newton(st, res, solve, rc_u, rc_l):
-        """qp._IPM.newton: the step and its largest feasible length."""
+        """ipm.IPM.newton: the step and its largest feasible length."""
         xq, xs, y, zu, zl, tu, tl = st
         r_dq, r_ds, r_e, r_u, r_l = res[:5]
         w = gmap(lambda u, d, rcu, rcl, zu_, zl_, ru, rl, tu_, tl_:
@@ -237,15 +241,14 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
         return gmap(lambda u, d, zu_, zl_, tu_, tl_: jnp.where(u, zu_ / tu_, 0) + jnp.where(d, zl_ / tl_, 0),
                     up, dn, zu, zl, tu, tl)
 
-    # start (qp._IPM.start)
+    # start (ipm.IPM.start)
     if warm:
         xq, xs = x0q_ref[...], x0s_ref[...]
-        theta = qp._THETA_WARM
     else:
         solve = factor(gmap(lambda u, d: u.astype(dtype) + d.astype(dtype), up, dn), zero)
         zeros = gmap(jnp.zeros_like, lo)
         xq, xs, _, _ = solve(-q, jnp.zeros_like(p_s), zeros, b)
-        theta = qp._THETA_COLD
+    theta = settings.theta(warm)
     gx = g(xq, xs)
     tu = gmap(lambda u, h, v: jnp.where(u, jnp.maximum(h - v, theta), 1), up, hi0, gx)
     tl = gmap(lambda d, lw, v: jnp.where(d, jnp.maximum(v - lw, theta), 1), dn, lo0, gx)
@@ -254,7 +257,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
     st0 = (xq, xs, jnp.zeros_like(b), zu, zl, tu, tl)
     status0 = residuals(st0)[-1]
     # carry: (state, status, it, shift, saved state, saved flag). The residuals are not
-    # carried but recomputed at the top of each step (qp._IPM carries them): fewer values
+    # carried but recomputed at the top of each step (ipm.IPMState carries them): fewer values
     # held across iterations for one more residual evaluation per step — not measured
     # against carrying them
     carry0 = (st0, status0, jnp.zeros((), jnp.int32), zero, st0, jnp.zeros((), jnp.int32))
@@ -278,7 +281,7 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
         rc_u = gmap(lambda u, t, z, dt, dz: jnp.where(u, -t * z + sigma * mu - dt * dz, 0), up, tu, zu, dtu, dzu)
         rc_l = gmap(lambda d, t, z, dt, dz: jnp.where(d, -t * z + sigma * mu - dt * dz, 0), dn, tl, zl, dtl, dzl)
         stp, a_max = newton(st, res, solve, rc_u, rc_l)
-        alpha = jnp.minimum(1.0, qp._STEP_FRACTION * a_max)
+        alpha = jnp.minimum(1.0, settings.step_fraction * a_max)
         new = add(st, stp, alpha)
         new_res = residuals(new)
         total = sum(jnp.sum(v) for v in jax.tree_util.tree_leaves(new)) + jnp.sum(new_res[0]) + jnp.sum(new_res[1])
@@ -286,14 +289,14 @@ def _kernel(H_ref, q_ref, W_ref, soft_ref, ps_ref, A_ref, b_ref, lor_ref, hir_re
         keep = ~finite & (failed == 0)
         saved = select(keep, st, saved)
         failed = jnp.where(keep, 1, failed)
-        first = qp._FIRST_SHIFT_EPS * eps
-        new_shift = jnp.where(finite, jnp.where(shift > first, shift / 100.0, 0.0),
-                              jnp.maximum(100.0 * shift, first))
+        first, growth = settings.first_shift(eps), settings.shift_growth
+        new_shift = jnp.where(finite, jnp.where(shift > first, shift / growth, 0.0),
+                              jnp.maximum(growth * shift, first))
         status = jnp.where(finite, new_res[-1], jnp.where(new_shift > max_shift, NUM_ERR, status))
         return select(finite, new, st), status.astype(jnp.int32), it + 1, new_shift.astype(dtype), saved, failed
 
     st, status, it, _, saved, failed = jax.lax.while_loop(active, step, carry0)
-    # finish (qp._IPM.finish)
+    # finish (ipm.IPM.finish)
     revert = (failed > 0) & ((status == MAX_ITER) | (status == NUM_ERR))
     xq, xs, y, zu, zl, _, _ = select(revert, saved, st)
     out = (xq, xs, y) + gmap(lambda a, c: a - c, zu, zl)
@@ -312,14 +315,25 @@ def _pad(v, size, value):
     return v if extra == 0 else jnp.pad(v, [(0, 0)] * (v.ndim - 1) + [(0, extra)], constant_values=value)
 
 
-def solve(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0, *, interpret=None):
-    """``qp._ipm`` for one posture problem (``qp._Posture`` kkt, rows and bounds as there),
-    by the fused kernel. Returns (x, y, z_u, z_l, iterations, status) like ``qp._ipm``
-    (z_u, z_l the positive and negative parts of the signed multipliers). Vmapped, the
-    batch becomes the kernel's grid. interpret: None runs Pallas's interpret mode on a CPU.
-    The warps per program (``NUM_WARPS``) are read when the call is traced."""
+def check(kkt, settings: IPMSettings) -> None:
+    """A ValueError unless the problem has the posture structure and no restart is asked
+    for (this backend's limits)."""
+    if not isinstance(kkt, Posture) or settings.restart:
+        raise ValueError("backend 'pallas' solves solve_posture_qp's problems, without restart")
+
+
+def solve(kkt: Posture, problem: Problem, settings: IPMSettings, *, interpret=None) -> Solution:
+    """Solve one posture problem (a ``kkt.Posture``; the problem's rows and bounds as
+    there; resolved ``settings``: tol, max_iter) by the fused kernel: the ``Solution`` of
+    the XLA backend's ``solve``, up to round-off. Vmapped, the batch becomes the kernel's
+    grid. interpret: None runs Pallas's interpret mode on a CPU. The warps per program
+    (``NUM_WARPS``) are read when the call is traced."""
+    check(kkt, settings)
     from jax.experimental import pallas as pl  # lazy: 0.5 s of import, only for this backend
 
+    q, A, b, lo, hi = problem.q, problem.A, problem.b, problem.lo, problem.hi
+    x0, obj0 = problem.x0, problem.obj0
+    settings = dataclasses.replace(settings, tol=float(settings.tol), max_iter=int(settings.max_iter))
     H, p_s, W, soft = kkt.H, kkt.p_s, kkt.W, kkt.soft
     n, m, p = H.shape[-1], W.shape[0], b.shape[0]
     dtype = q.dtype
@@ -343,12 +357,13 @@ def solve(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0, *, interpret=None):
     if interpret is None:
         interpret = jax.default_backend() == "cpu"
     params = {} if interpret else dict(compiler_params=_triton_params(NUM_WARPS))
-    kernel = functools.partial(_kernel, n=n, tol=float(tol), max_iter=int(max_iter), warm=x0 is not None)
+    kernel = functools.partial(_kernel, n=n, settings=settings, warm=x0 is not None)
     xq, xs, y, zr, zv, zs, info = pl.pallas_call(kernel, out_shape=tuple(out_shape), interpret=interpret,
                                                  **params)(*args)
     x = jnp.concatenate([xq[:n], xs[:m]])
     zc = jnp.concatenate([zr[:m], zv[:n], zs[:m]])
-    return x, y[:p], jnp.maximum(zc, 0), jnp.maximum(-zc, 0), info[0], info[1]
+    return Solution(x=x, y=y[:p], z_u=jnp.maximum(zc, 0), z_l=jnp.maximum(-zc, 0), iterations=info[0],
+                    status=info[1])
 
 
 def _triton_params(num_warps):

@@ -1,8 +1,9 @@
 // The posture QP's interior-point method as one CUDA kernel, one warp per problem, with an
-// XLA FFI handler (vfi_jax/qp_cuda.py builds, loads and calls it; docs/qp.md, "The CUDA kernel").
+// XLA FFI handler (vfi_jax/qp/backends/cuda.py builds, loads and calls it; docs/qp.md, "The CUDA
+// kernel").
 //
-// It is vfi_jax/qp_kernel.py (the fused Pallas kernel, itself qp._IPM step for step for the
-// posture structure) ported step for step: the same start, Mehrotra predictor-corrector,
+// It is vfi_jax/qp/backends/pallas.py (the fused Pallas kernel, itself vfi_jax.qp.ipm.IPM step for
+// step for the posture structure) ported step for step: the same start, Mehrotra predictor-corrector,
 // stopping and infeasibility tests, shifted retries of a non-finite step, the saved iterate,
 // the same statuses and iteration counts (up to rounding: the benchmark's first 8,192 problems
 // agree in status, their iterations to 3). The layout and the order of work differ:
@@ -28,16 +29,17 @@
 //     square root and one division a column, for 1 / L[j][j]; each lane writes its entry of
 //     the column to shared memory, where the others read it); the substitutions read L[i][j] (forward) and
 //     L[j][i] (backward) from there, multiplying by the reciprocal of the diagonal where
-//     qp_kernel divides (1-ulp differences);
+//     pallas.py divides (1-ulp differences);
 //   * the residuals of an iterate are computed once, after the step that made it, and carried;
 //   * every reduction over a problem's vector (sums, norms, step lengths) is a butterfly of
 //     __shfl_xor_sync, so every lane holds the same value and the warp branches as one;
 //   * each warp stops at its own convergence.
 //
-// Build (qp_cuda.py): nvcc -O3 -arch=sm_90 -std=c++17 -shared -Xcompiler -fPIC -Xptxas -v
+// Build (qp/backends/cuda.py): nvcc -O3 -arch=sm_90 -std=c++17 -shared -Xcompiler -fPIC -Xptxas -v
 //   -I<jax.ffi.include_dir()> -DQP_N=<n> -DQP_MR=<rows per lane> -DQP_P=<equalities>
-//   [-DQP_MAXRREG=R -maxrregcount=R]; no fast math. scripts/qp_cuda_driver.cu includes this
-//   file with QP_STANDALONE (the kernel alone, for profilers).
+//   -DQP_H_SHARED=<0|1> -DQP_SHIFT_GROWTH=<IPMSettings.shift_growth> [-DQP_MAXRREG=R -maxrregcount=R];
+//   no fast math. The method's other constants (IPMSettings) are the handler's attributes.
+//   scripts/qp_cuda_driver.cu includes this file with QP_STANDALONE (the kernel alone, for profilers).
 // Exports the FFI handlers qp_ipm_f64 and qp_ipm_f32 (same kernel, float64 and float32).
 
 #include <cfloat>
@@ -68,6 +70,9 @@ namespace ffi = xla::ffi;
 #define QP_ROLL 1  // 1: the loops of the products and substitutions unrolled 4-5 times, not fully
                    // (the iteration's code then fits the instruction cache better)
 #endif
+#ifndef QP_SHIFT_GROWTH
+#define QP_SHIFT_GROWTH 100  // the dynamic shift's factor at each failure and finite step (IPMSettings)
+#endif
 #ifndef QP_H_SHARED
 #define QP_H_SHARED 0  // 1: H in shared memory too (padded 32 x 32); 0: read from global memory
                        // (measured on an H100: 0 is 1.2-1.3x faster, shared memory sets the warps per SM)
@@ -97,7 +102,7 @@ template <> struct Lim<float> {
   static __device__ float tiny() { return FLT_MIN; }
 };
 
-// Per-call constants, computed in Python exactly as qp_kernel computes them.
+// Per-call constants, computed in Python from IPMSettings exactly as the Pallas kernel computes them.
 struct Consts {
   double tol, reg, delta, max_shift, tol_inf, theta, theta2, first_shift, step_fraction;
   int max_iter, warm;
@@ -190,7 +195,7 @@ template <typename T, int MR, int P> struct Solver {
   // the factorisation of the current Newton matrix
   T sigma[MR], couple[MR], dinv;  // dinv: 1 / L[lane][lane] (1 on padded lanes)
 
-  // ---- products with the structure (qp._Posture): x = (q̇, s), Cx = W q̇ − soft·s ----
+  // ---- products with the structure (kkt.Posture): x = (q̇, s), Cx = W q̇ − soft·s ----
   __device__ void Wx(T v, T out[MR]) const {  // (W v)_r, rows r of this lane
 #pragma unroll
     for (int k = 0; k < MR; ++k) out[k] = T(0);
@@ -249,7 +254,7 @@ template <typename T, int MR, int P> struct Solver {
     out[MR] = xq;
   }
 
-  // ---- the Newton matrix (qp_kernel.factor) ----
+  // ---- the Newton matrix (pallas.py: factor) ----
   __device__ void factor(const T d[NG], T shift) {
     T omega[MR];
 #pragma unroll
@@ -315,7 +320,7 @@ template <typename T, int MR, int P> struct Solver {
       }
       K[j] = v;
     }
-    // Cholesky, right-looking, one column per step (qp_kernel._factor); L into shared memory,
+    // Cholesky, right-looking, one column per step (pallas.py: _factor); L into shared memory,
     // from where every lane reads the column's entries it needs (one load, not two shuffles)
     __syncwarp();
     dinv = T(1);
@@ -332,7 +337,7 @@ template <typename T, int MR, int P> struct Solver {
     __syncwarp();
   }
 
-  // K⁻¹ r by forward and back substitution (qp_kernel._cho_solve, with a product by the
+  // K⁻¹ r by forward and back substitution (pallas.py: _cho_solve, with a product by the
   // reciprocal of the diagonal for its quotient: a division's latency off each step); lanes >= n get 0
   __device__ T cho_solve(T r) const {
     T y = T(0);
@@ -380,7 +385,7 @@ template <typename T, int MR, int P> struct Solver {
     dg[MR] = dq;
   }
 
-  // ---- residuals and tests (qp_kernel.residuals) ----
+  // ---- residuals and tests (pallas.py: residuals) ----
   __device__ void residuals(const St& s, Rs& R) const {
     T gx[NG];
     g(s.xq, s.xs, gx);
@@ -456,7 +461,7 @@ template <typename T, int MR, int P> struct Solver {
     R.status = converged ? SOLVED : p_inf ? P_INF : d_inf ? D_INF : MAX_ITER;
   }
 
-  // ---- the Newton step and its largest feasible length (qp_kernel.newton, max_step) ----
+  // ---- the Newton step and its largest feasible length (pallas.py: newton, max_step) ----
   __device__ T newton(const St& s, const Rs& R, const T rc_u[NG], const T rc_l[NG], St& d) const {
     T w[NG];
 #pragma unroll
@@ -490,7 +495,7 @@ template <typename T, int MR, int P> struct Solver {
       d[e] = (up[e] ? s.zu[e] / s.tu[e] : T(0)) + (dn[e] ? s.zl[e] / s.tl[e] : T(0));
   }
 
-  // Σ of the outputs' entries (x, y, signed z) and of z_u + z_l: finite or not (qp_kernel's finish)
+  // Σ of the outputs' entries (x, y, signed z) and of z_u + z_l: finite or not (pallas.py's finish)
   __device__ bool out_finite(const St& s) const {
     T t = s.xq;
 #pragma unroll
@@ -621,7 +626,7 @@ __global__ void __launch_bounds__(32 * 4) qp_ipm_kernel(
   s.n_act = nmax(T(wsum_i(cnt)), T(1));
   s.q_scale = nmax(s.eps, wmax(tabs(s.q)));
 
-  // start (qp._IPM.start)
+  // start (ipm.IPM.start)
   St st;
   T theta = T(c.theta), theta2 = T(c.theta2);
   if (c.warm) {
@@ -722,7 +727,7 @@ __global__ void __launch_bounds__(32 * 4) qp_ipm_kernel(
     }
     Rs NR;
     s.residuals(nw, NR);
-    // a non-finite step is discarded and retried with a growing diagonal shift (qp._IPM.step)
+    // a non-finite step is discarded and retried with a growing diagonal shift (ipm.IPM.step)
     T tot = nw.xq + NR.r_dq;
 #pragma unroll
     for (int k = 0; k < MR; ++k) tot += nw.xs[k] + NR.r_ds[k];
@@ -738,7 +743,8 @@ __global__ void __launch_bounds__(32 * 4) qp_ipm_kernel(
       s.write(st, saved_ok, p, xout, yout, zout);
       failed = true;
     }
-    T new_shift = fin ? (shift > first ? shift / T(100) : T(0)) : nmax(T(100) * shift, first);
+    constexpr T growth = T(QP_SHIFT_GROWTH);
+    T new_shift = fin ? (shift > first ? shift / growth : T(0)) : nmax(growth * shift, first);
     status = fin ? NR.status : (new_shift > max_shift ? NUM_ERR : status);
     if (fin) {
       st = nw;
@@ -748,7 +754,7 @@ __global__ void __launch_bounds__(32 * 4) qp_ipm_kernel(
     ++it;
   }
 
-  // finish (qp._IPM.finish)
+  // finish (ipm.IPM.finish)
   const bool revert = failed && (status == MAX_ITER || status == NUM_ERR);
   bool ok;
   if (revert) {
