@@ -5,7 +5,7 @@
 #   LIMIT=300 scripts/bench_gpu.sh out/gpu qp     # seconds per part (default 240)
 #
 # linalg  scripts/bench_qp_linalg.py, each operation of an IPM iteration alone, B = 8,192 and
-#         65,536, every vfi_jax.cholesky method (docs/qp.md, "Where an iteration's time goes")
+#         65,536, every vfi_jax.qp.cholesky method (docs/qp.md, "Where an iteration's time goes")
 # qp      scripts/bench_qp.py, our solver only (XLA path and fused kernel), B up to 65,536, float64 and float32, one vmap,
 #         with and without the compaction of unfinished lanes (--compact)
 #         (docs/qp.md; accuracy against the stored reference optima, no CPU solvers needed)
@@ -36,7 +36,7 @@ for part in "${parts[@]}"; do
     case $part in
         linalg) cmd=(scripts/bench_qp_linalg.py --sizes 8192 65536 --out "$out/qp_linalg_gpu.json") ;;
         qp) cmd=(scripts/bench_qp.py --gpu --only ours --backend ipm pallas --sizes 1 1024 8192 65536 --dtypes float64 float32
-                 --compact on off --no-warm --chunk none --ref-file benchmarks/qp_reference.json
+                 --compact on off --no-warm --chunk none --ref-file tests/data/qp_reference.json
                  --out "$out/qp_gpu.json") ;;
         posture) cmd=(scripts/bench_posture.py --sizes 8 256 2048 --repeats 2 --compact on off
                       --out "$out/posture_gpu.json") ;;

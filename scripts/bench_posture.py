@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vfi_jax import cholesky
+from vfi_jax.qp import cholesky
 from vfi_jax import devices as dev
 from vfi_jax import machine as vm
 from vfi_jax import posture as pm

@@ -4,7 +4,7 @@
     python scripts/bench_qp.py --gpu --only ours     # GPU: adds B = 65,536, our solver only
     python scripts/bench_qp.py --sizes 1 64 --skip boxosqp qpax --out benchmarks/x.json
 
-Problems: ``vfi_jax.qp_problems.random_posture_qps`` (n = 25 velocities + 48 slacks, 64 rows:
+Problems: ``vfi_jax.qp.problems.random_posture_qps`` (n = 25 velocities + 48 slacks, 64 rows:
 48 soft, 16 hard; one equality; bounds on everything), seed 20261214, the first B of one
 65,536-problem draw (``DRAW``). Accuracy: max constraint violation over the batch, and the max
 objective gap |f − f*| / |f*| over the first ``--n-ref`` problems against
@@ -33,9 +33,12 @@ import jax
 import jax.numpy as jnp
 
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
-from vfi_jax import cholesky, qp, qp_cuda, qp_kernel
+from vfi_jax import qp
 from vfi_jax import devices as dev
-from vfi_jax.qp_problems import (
+from vfi_jax.qp import cholesky
+from vfi_jax.qp.backends import cuda as qp_cuda
+from vfi_jax.qp.backends import pallas as qp_kernel
+from vfi_jax.qp.problems import (
     posture_cost,
     posture_dense,
     posture_violation,
@@ -225,7 +228,7 @@ def main():
     ap.add_argument("--backend", nargs="+", default=["ipm"], choices=("ipm", "pallas", "cuda"),
                     help="our solver's backends: the XLA interior point, or the same method as one "
                          "fused Pallas kernel per problem (GPU; interpret mode on a CPU), or as one "
-                         "CUDA kernel with a warp per problem (GPU and nvcc; vfi_jax.qp_cuda)")
+                         "CUDA kernel with a warp per problem (GPU and nvcc; vfi_jax.qp.backends.cuda)")
     ap.add_argument("--pallas-warps", type=int, nargs="+", default=[qp_kernel.NUM_WARPS],
                     help="warps per program of the fused kernel, one row each (GPU)")
     ap.add_argument("--cuda-warps", type=int, default=qp_cuda.WARPS,
@@ -294,7 +297,8 @@ def main():
             print(fmt(rows[-1]), flush=True)
 
     meta = dict(**vm.device(), device=str(jax.devices()[0]), versions=vm.versions(
-                    ("vfi_jax", "jax", "jaxlib", "numpy", "jaxopt", "qpax", "qpsolvers", "daqp", "quadprog", "osqp", "clarabel")),
+                    ("vfi_jax", "jax", "jaxlib", "numpy", "jaxopt", "qpax", "qpsolvers", "daqp", "quadprog", "osqp",
+                     "clarabel")),
                 seed=SEED, n_ref=len(f_ref), problem="n=25+48 slacks, 64 rows (48 soft), 1 eq",
                 date=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
     print()
@@ -308,7 +312,8 @@ def fmt(r):
     it = "" if r["it_med"] is None else f"{r['it_med']:.0f}/{r['it_max']}"
     warm = ""
     if "warm_next_it_med" in r:
-        warm = f" warm(same {r['warm_same_it_med']:.0f}/{r['warm_same_it_max']}, next {r['warm_next_it_med']:.0f}/{r['warm_next_it_max']})"
+        warm = (f" warm(same {r['warm_same_it_med']:.0f}/{r['warm_same_it_max']}, "
+                f"next {r['warm_next_it_med']:.0f}/{r['warm_next_it_max']})")
     return (f"{r['solver']:28s} {r['dtype']:8s} B={r['B']:6d} {r['qps']:12,.0f} QP/s "
             f"compile {r['compile_s']:6.2f}s viol {r['viol']:.1e} gap {r['gap']:.1e} "
             f"it {it} solved {r['solved']:.3f}{warm}")

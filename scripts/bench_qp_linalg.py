@@ -6,7 +6,7 @@ One iteration of ``vfi_jax.qp``'s IPM on the posture QP (n = 25, m = 64 rows) fo
 reduced Newton matrix K = H + Wᵀ diag(ω) W + diag(d) (a batched 25 × 64 × 25 product),
 factors it once and solves with it twice (predictor and corrector), each solve with one
 product by W and one by Wᵀ, plus the residuals' products. This times each of those
-operations alone, vmapped over B problems, for every ``vfi_jax.cholesky`` method
+operations alone, vmapped over B problems, for every ``vfi_jax.qp.cholesky`` method
 ("factor + 2 solves"), so a device's bottleneck shows before the whole solver is tuned
 (scripts/bench_qp.py --linalg compares the whole solver). Random SPD K with the condition
 numbers of late iterations are not needed: the work is the same for any K.
@@ -25,7 +25,7 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
-from vfi_jax import cholesky
+from vfi_jax.qp import cholesky
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
 
 

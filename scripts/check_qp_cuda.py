@@ -3,7 +3,7 @@
     python scripts/check_qp_cuda.py --sizes 8192 65536 --warps 1 2 --maxrreg 0 200 184 --out OUT.json
 
 On the benchmark's problems (``scripts/bench_qp.py``: seed 20261214, the first B of one draw
-of 65,536; reference optima of the first 300 in ``benchmarks/qp_reference.json``): for the
+of 65,536; reference optima of the first 300 in ``tests/data/qp_reference.json``): for the
 first size, the agreement of ``backend="cuda"`` with the XLA path (``"ipm"``) — statuses,
 iterations, max |Δq̇| and |Δ objective| on lanes both solved, max violation, max objective
 gap — and for every size the kernel's QP/s per setting of warps per block and register cap
@@ -25,8 +25,9 @@ import jax
 import jax.numpy as jnp
 
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
-from vfi_jax import qp, qp_cuda
-from vfi_jax.qp_problems import posture_cost, posture_violation, random_posture_qps, take
+from vfi_jax import qp
+from vfi_jax.qp.backends import cuda as qp_cuda
+from vfi_jax.qp.problems import posture_cost, posture_violation, random_posture_qps, take
 
 SEED, DRAW = 20261214, 65536
 
@@ -49,7 +50,7 @@ def main():
                     help="register caps to compare (nvcc -maxrregcount; 0: none, qp_cuda.MAXRREG)")
     ap.add_argument("--dtypes", nargs="+", default=["float64"])
     ap.add_argument("--reps", type=int, default=3)
-    ap.add_argument("--ref-file", default="benchmarks/qp_reference.json")
+    ap.add_argument("--ref-file", default="tests/data/qp_reference.json")
     ap.add_argument("--out", default="qp_cuda_check.json")
     a = ap.parse_args()
 

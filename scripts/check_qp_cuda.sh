@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# On a GPU machine: build the CUDA kernel of the posture QP (vfi_jax.qp_cuda), check it against
+# On a GPU machine: build the CUDA kernel of the posture QP (vfi_jax.qp.backends.cuda), check it against
 # the XLA path and the reference optima, time its build settings, run its tests, and benchmark
 # the fastest setting next to the XLA path.
 #   bash scripts/check_qp_cuda.sh OUT_DIR
@@ -22,5 +22,5 @@ set -- $best
 echo "fastest at 65536: warps $1, maxrregcount $2"
 timeout 300 python3 -m pytest tests/test_qp_cuda.py -q -rs -p no:cacheprovider 2>&1 | tee "$OUT/pytest.log"
 timeout 200 python3 scripts/bench_qp.py --only ours --backend ipm cuda --sizes 8192 65536 --dtypes float64 \
-  --chunk none --no-warm --reps 3 --ref-file benchmarks/qp_reference.json --cuda-warps "$1" --cuda-maxrreg "$2" \
+  --chunk none --no-warm --reps 3 --ref-file tests/data/qp_reference.json --cuda-warps "$1" --cuda-maxrreg "$2" \
   --out "$OUT/qp_gpu_cuda_h100.json" 2>&1 | tee "$OUT/bench.log"

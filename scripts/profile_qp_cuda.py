@@ -4,16 +4,16 @@
     python scripts/profile_qp_cuda.py build EXE [--source OTHER.cu] [--maxrreg R] [-D NAME=VALUE ...]
     python scripts/profile_qp_cuda.py run EXE DIR --warps 2 --reps 5 [--check]
 
-``dump`` writes the arguments ``vfi_jax.qp_cuda.solve`` passes the kernel for the first
+``dump`` writes the arguments ``vfi_jax.qp.backends.cuda.solve`` passes the kernel for the first
 ``--size`` problems of ``scripts/bench_qp.py`` (seed 20261214, one draw of 65,536; float64,
 cold start) as raw files plus ``meta.txt`` — on any machine: the FFI call is intercepted, the
 kernel is not run. ``build`` compiles ``scripts/qp_cuda_driver.cu`` with the flags and register
-cap of ``vfi_jax.qp_cuda``, around ``vfi_jax/csrc/qp_ipm.cu`` or ``--source`` (another version
-of it, e.g. ``git show REV:vfi_jax/csrc/qp_ipm.cu``, to compare versions in one run).
+cap of ``vfi_jax.qp.backends.cuda``, around ``vfi_jax/qp/csrc/qp_ipm.cu`` or ``--source`` (another
+version of it, e.g. ``git show REV:vfi_jax/qp/csrc/qp_ipm.cu``, to compare versions in one run).
 ``run`` launches it (best and median of ``--reps`` launches, kernel time only) and prints a
 JSON line; with ``--check`` it also reports the agreement of its statuses and iterations with
-the XLA path (``backend="ipm"``) on the same problems. Profilers run the driver directly (``scripts/profile_qp_cuda.sh``):
-Nsight Compute crashes inside the JAX process.
+the XLA path (``backend="ipm"``) on the same problems. Profilers run the driver directly
+(``scripts/profile_qp_cuda.sh``): Nsight Compute crashes inside the JAX process.
 """
 
 from __future__ import annotations
@@ -29,8 +29,9 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
-from vfi_jax import qp, qp_cuda
-from vfi_jax.qp_problems import random_posture_qps
+from vfi_jax import qp
+from vfi_jax.qp.backends import cuda as qp_cuda
+from vfi_jax.qp.problems import random_posture_qps
 
 SEED, DRAW = 20261214, 65536
 DRIVER = Path(__file__).parent / "qp_cuda_driver.cu"
@@ -69,22 +70,20 @@ def dump(out: Path, size: int) -> None:
 
     # the arguments only: no GPU, no build, no kernel
     qp_cuda.has_gpu = lambda: True
-    qp_cuda._targets = lambda *a, **k: {jnp.dtype(jnp.float64): "dump", jnp.dtype(jnp.float32): "dump"}
+    qp_cuda.ffi_targets = lambda *a, **k: {jnp.dtype(jnp.float64): "dump", jnp.dtype(jnp.float32): "dump"}
     jax.ffi.ffi_call = intercept
     jax.block_until_ready(qp.solve_posture_qp(**problems(size), backend="cuda", chunk=None, devices=1))
     print(f"wrote the kernel's arguments for {size} problems to {out}")
 
 
 def build(exe: Path, source: Path | None, defines: list[str], maxrreg: int | None) -> None:
-    n, mr, p = qp_cuda._config(25, 64, 1)
+    n, mr, p = qp_cuda.build_config(25, 64, 1)
     flags = [f for f in qp_cuda.FLAGS if f not in ("-shared", "-Xcompiler", "-fPIC")]
-    cmd = [qp_cuda.nvcc(), *flags, f"-DQP_N={n}", f"-DQP_MR={mr}", f"-DQP_P={p}",
-           f"-DQP_H_SHARED={int(qp_cuda.H_SHARED)}", *(f"-D{d}" for d in defines)]
+    maxrreg = qp_cuda.MAXRREG if maxrreg is None else maxrreg
+    cmd = [qp_cuda.nvcc(), *flags, *qp_cuda.defines(n, mr, p, qp_cuda.H_SHARED, maxrreg),
+           *(f"-D{d}" for d in defines)]
     if source is not None:
         cmd.append(f'-DQP_KERNEL_SOURCE="{source.resolve()}"')
-    maxrreg = qp_cuda.MAXRREG if maxrreg is None else maxrreg
-    if maxrreg:
-        cmd += [f"-DQP_MAXRREG={maxrreg}", f"-maxrregcount={maxrreg}"]
     cmd += ["-o", str(exe), str(DRIVER)]
     run = subprocess.run(cmd, capture_output=True, text=True)
     print(" ".join(cmd))
@@ -124,7 +123,7 @@ def main():
     d.add_argument("--size", type=int, default=DRAW)
     b = sub.add_parser("build")
     b.add_argument("exe", type=Path)
-    b.add_argument("--source", type=Path, help="another version of vfi_jax/csrc/qp_ipm.cu")
+    b.add_argument("--source", type=Path, help="another version of vfi_jax/qp/csrc/qp_ipm.cu")
     b.add_argument("-D", dest="defines", action="append", default=[])
     b.add_argument("--maxrreg", type=int, help="nvcc -maxrregcount (default qp_cuda.MAXRREG; 0: none)")
     r = sub.add_parser("run")

@@ -1,4 +1,4 @@
-// A stand-alone driver of the posture QP's CUDA kernel (vfi_jax/csrc/qp_ipm.cu), for profilers:
+// A stand-alone driver of the posture QP's CUDA kernel (vfi_jax/qp/csrc/qp_ipm.cu), for profilers:
 // Nsight Compute crashes inside the JAX process, so this program launches the same kernel on
 // the same arguments outside it. scripts/profile_qp_cuda.py writes the arguments (--dump) and
 // builds and runs this file; docs/qp.md, "The CUDA kernel", says what it measured.
@@ -9,13 +9,13 @@
 //
 // DIR holds meta.txt (lines "key value": B, m, p and the kernel's constants) and one raw
 // float64 file per argument (H.bin, q.bin, W.bin, soft.bin, ps.bin, A.bin, b.bin, lo.bin,
-// hi.bin, x0.bin, obj0.bin), shaped as vfi_jax.qp_cuda.solve passes them. The program launches
+// hi.bin, x0.bin, obj0.bin), shaped as vfi_jax.qp.backends.cuda.solve passes them. The program launches
 // the kernel REPS times (default 5) after one warm-up launch, prints one JSON line with the
 // best and median times and QP/s, and writes DIR/iterations.bin and DIR/status.bin (int32) and
 // DIR/x.bin (float64) of the last launch.
 #define QP_STANDALONE
 #ifndef QP_KERNEL_SOURCE  // another version of the kernel's source, to compare versions in one run
-#define QP_KERNEL_SOURCE "../vfi_jax/csrc/qp_ipm.cu"
+#define QP_KERNEL_SOURCE "../vfi_jax/qp/csrc/qp_ipm.cu"
 #endif
 #include QP_KERNEL_SOURCE
 

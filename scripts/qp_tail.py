@@ -30,7 +30,7 @@ import jax.numpy as jnp
 
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
 from vfi_jax import qp
-from vfi_jax.qp_problems import random_posture_qps, reference_posture, take
+from vfi_jax.qp.problems import random_posture_qps, reference_posture, take
 
 SEED = 20261214  # scripts/bench_qp.py's draw
 DRAW = 65536
@@ -105,7 +105,8 @@ def main():
         print(f"\nproblem {lane} alone: {len(traces[lane])} iterations")
         print("| iteration | status | primal residual | dual residual | objective gap |\n|---|---|---|---|---|")
         for t in traces[lane]:
-            print(f"| {t['iteration']} | {t['status']} | {t['primal_residual']:.1e} | {t['dual_residual']:.1e} | {t['gap']:.1e} |")
+            print(f"| {t['iteration']} | {t['status']} | {t['primal_residual']:.1e} | {t['dual_residual']:.1e} "
+                  f"| {t['gap']:.1e} |")
     unsolved = {}
     if a.restart:
         r2 = qp.solve_posture_qp(**{k: jnp.asarray(v) for k, v in p.items()}, restart=True)
@@ -115,7 +116,8 @@ def main():
                                       margin=interior_margin(take(p, i))) for i in lanes}
             print(f"\nunsolved {name}: {len(lanes)} of {a.batch}")
             for i, u in unsolved[name].items():
-                print(f"  problem {i}: status {u['status']}, {u['iterations']} iterations, interior margin {u['margin']:.1e}")
+                print(f"  problem {i}: status {u['status']}, {u['iterations']} iterations, "
+                      f"interior margin {u['margin']:.1e}")
     meta = dict(**vm.device(), device=str(jax.devices()[0]), dtype="float64", seed=SEED,
                 versions=vm.versions(("vfi_jax", "jax", "jaxlib", "numpy", "qpsolvers", "quadprog")),
                 date=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))

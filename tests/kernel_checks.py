@@ -1,6 +1,7 @@
 """Checks shared by the tests of the two single-kernel backends of the posture QP,
 ``"pallas"`` (tests/test_qp_kernel.py) and ``"cuda"`` (tests/test_qp_cuda.py): both run
-``qp._IPM``'s method in one kernel per problem, so both must take the XLA path's steps."""
+``vfi_jax.qp.ipm.IPM``'s method in one kernel per problem, so both must take the XLA path's
+steps."""
 
 from __future__ import annotations
 
@@ -52,7 +53,7 @@ def check_warm_start_single_solves_and_the_cap(p, r, f_ref, backend):
     solved one at a time they take the batch's iterations and q̇; capped at 3 iterations
     they stop ``MAX_ITER`` there."""
     from vfi_jax import qp
-    from vfi_jax.qp_problems import posture_cost, take
+    from vfi_jax.qp.problems import posture_cost, take
 
     sub = {key: v[2:8] for key, v in p.items()}
     x0 = jnp.asarray(np.concatenate([r.qd[2:8], r.s[2:8]], 1))

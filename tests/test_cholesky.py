@@ -1,11 +1,11 @@
-"""The Cholesky methods of vfi_jax.cholesky against NumPy's LAPACK solve."""
+"""The Cholesky methods of vfi_jax.qp.cholesky against NumPy's LAPACK solve."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vfi_jax import cholesky
+from vfi_jax.qp import cholesky
 
 
 def spd(rng, batch, n, cond_decades):

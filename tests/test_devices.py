@@ -16,7 +16,7 @@ from jax.sharding import AxisType, Mesh, PartitionSpec
 
 import vfi_jax  # noqa: F401  (float64, two CPU devices)
 from vfi_jax import devices, qp
-from vfi_jax.qp_problems import random_posture_qps
+from vfi_jax.qp.problems import random_posture_qps
 
 
 def _devices_of(tree):

@@ -22,7 +22,9 @@ from scipy.optimize import linprog
 import vfi_jax  # noqa: F401  (float64)
 from vfi_jax import qp
 from vfi_jax.qp import Status
-from vfi_jax.qp_problems import (
+from vfi_jax.qp.backends import xla
+from vfi_jax.qp.kkt import Dense, Problem
+from vfi_jax.qp.problems import (
     posture_cost,
     posture_dense,
     posture_violation,
@@ -30,6 +32,7 @@ from vfi_jax.qp_problems import (
     reference_posture,
     take,
 )
+from vfi_jax.qp.settings import IPMSettings
 
 VIOL, GAP = 1e-8, 1e-7
 F32_VIOL, F32_GAP = 2e-4, 2e-3  # float32, SOLVED lanes (docs/qp.md)
@@ -212,9 +215,10 @@ def test_a_non_finite_newton_step_is_retried_with_a_diagonal_shift():
     assert posture_violation(take(p, 10), np.asarray(r.qd[10]), np.asarray(r.s[10])) <= VIOL
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["P", "C"], meta_fields=["method", "threshold"])
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["P", "C"],
+                   meta_fields=["method", "rel_reg", "threshold"])
 @dataclasses.dataclass(frozen=True)
-class _FailingUntilShifted(qp._Dense):
+class _FailingUntilShifted(Dense):
     """A dense Newton matrix whose solves return NaN while the dynamic shift is below
     ``threshold`` (a stand-in for a Cholesky that breaks down)."""
 
@@ -233,7 +237,7 @@ class _FailingUntilShifted(qp._Dense):
 
 def _small_box_qp(dtype):
     """A 6-variable QP with 4 two-sided rows for the retry tests: P, C (NumPy), the
-    remaining ``_ipm`` arguments (q, A, b, lo, hi) in ``dtype``, and the generator after
+    remaining ``Problem`` fields (q, A, b, lo, hi) in ``dtype``, and the generator after
     its draws."""
     rng = np.random.default_rng(8)
     n, m = 6, 4
@@ -241,6 +245,12 @@ def _small_box_qp(dtype):
     P, q, C = M @ M.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n))
     lo, hi = np.r_[np.full(m, -1.0), np.full(n, -np.inf)], np.r_[np.full(m, 1.0), np.full(n, np.inf)]
     return P, C, [jnp.asarray(a, dtype) for a in (q, np.zeros((0, n)), np.zeros(0), lo, hi)], rng
+
+
+def _ipm(kkt, q, A, b, lo, hi, x0, tol, max_iter, obj0):
+    """The XLA backend on one problem: (x, y, z_u, z_l, iterations, status)."""
+    r = xla.solve(kkt, Problem(q, A, b, lo, hi, x0, obj0), IPMSettings(tol=tol, max_iter=max_iter))
+    return r.x, r.y, r.z_u, r.z_l, r.iterations, r.status
 
 
 @pytest.mark.parametrize("dtype, threshold, status, retries", [
@@ -251,10 +261,10 @@ def _small_box_qp(dtype):
 def test_non_finite_steps_are_retried_with_growing_shifts_up_to_sqrt_eps(dtype, threshold, status, retries):
     P, C, args, _ = _small_box_qp(dtype)
     n = P.shape[0]
-    clean = qp._ipm(qp._Dense(jnp.asarray(P, dtype), jnp.asarray(C, dtype)), *args,
-                    jnp.zeros(n, dtype), 1e-9 if dtype == jnp.float64 else 1e-4, 50, 0.0)
+    clean = _ipm(Dense(jnp.asarray(P, dtype), jnp.asarray(C, dtype)), *args,
+                 jnp.zeros(n, dtype), 1e-9 if dtype == jnp.float64 else 1e-4, 50, 0.0)
     kkt = _FailingUntilShifted(jnp.asarray(P, dtype), jnp.asarray(C, dtype), threshold=threshold)
-    x, _, _, _, it, st = qp._ipm(kkt, *args, jnp.zeros(n, dtype), 1e-9 if dtype == jnp.float64 else 1e-4, 50, 0.0)
+    x, _, _, _, it, st = _ipm(kkt, *args, jnp.zeros(n, dtype), 1e-9 if dtype == jnp.float64 else 1e-4, 50, 0.0)
     assert int(st) == status and bool(jnp.all(jnp.isfinite(x)))
     if status == Status.SOLVED:  # each finite step lowers the shift again, so failures recur
         assert int(clean[5]) == Status.SOLVED and int(it) >= int(clean[4]) + retries
@@ -274,14 +284,14 @@ def test_retries_that_run_out_of_iterations_return_the_iterate_before_the_first_
     P, C, args, rng = _small_box_qp(jnp.float64)
     n = P.shape[0]
     x0 = jnp.asarray(rng.normal(size=n) * 0.1)
-    clean = qp._ipm(qp._Dense(jnp.asarray(P), jnp.asarray(C)), *args, x0, 1e-9, 50, 0.0)
+    clean = _ipm(Dense(jnp.asarray(P), jnp.asarray(C)), *args, x0, 1e-9, 50, 0.0)
     assert int(clean[5]) == Status.SOLVED
     kkt = _FailingUntilShifted(jnp.asarray(P), jnp.asarray(C), threshold=1e-14)
     cap = int(clean[4]) + 1  # the retries need clean + 2 or more (the test above)
-    x, _, _, _, it, st = qp._ipm(kkt, *args, x0, 1e-9, cap, 0.0)
+    x, _, _, _, it, st = _ipm(kkt, *args, x0, 1e-9, cap, 0.0)
     assert int(st) == Status.NUMERICAL_ERROR and int(it) == cap
     np.testing.assert_array_equal(np.asarray(x), np.asarray(x0))  # the warm start: before the first failure
-    x, _, _, _, it, st = qp._ipm(kkt, *args, x0, 1e-9, 50, 0.0)  # with room, the retries' solution
+    x, _, _, _, it, st = _ipm(kkt, *args, x0, 1e-9, 50, 0.0)  # with room, the retries' solution
     assert int(st) == Status.SOLVED
     np.testing.assert_allclose(x, clean[0], atol=1e-8)
 
@@ -583,9 +593,9 @@ def test_jaxopt_osqp_backend():
         qp.solve_posture_qp(**jnp_args(p), backend="nope")
 
 
-@pytest.mark.slow  # 2 min on a 2-core AMD VM, the unrolled factorisation's compile (vfi_jax.cholesky's own tests run in CI)
+@pytest.mark.slow  # 2 min on a 2-core AMD VM, the unrolled factorisation's compile (its own tests run in CI)
 def test_unrolled_cholesky_gives_the_same_solutions():
-    """linalg="columns" (vfi_jax.cholesky, no LAPACK calls) takes the same iterations to
+    """linalg="columns" (vfi_jax.qp.cholesky, no LAPACK calls) takes the same iterations to
     the same optima as LAPACK, on posture QPs and on the dense path."""
     p = random_posture_qps(np.random.default_rng(16), 16)
     ref = qp.solve_posture_qp(**jnp_args(p), linalg="lapack")

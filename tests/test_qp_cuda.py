@@ -1,11 +1,11 @@
-"""The CUDA kernel of the posture QP (vfi_jax.qp_cuda, ``backend="cuda"``).
+"""The CUDA kernel of the posture QP (vfi_jax.qp.backends.cuda, ``backend="cuda"``).
 
 The kernel needs a CUDA GPU and nvcc; without them its GPU tests are skipped (with the
 reason) and only the backend's limits and its error for a missing compiler are checked.
-Oracles: the stored reference optima of the benchmark family (``benchmarks/qp_reference.json``,
+Oracles: the stored reference optima of the benchmark family (``tests/data/qp_reference.json``,
 quadprog / DAQP / Clarabel on its first 300 problems; the GPU machine has no qpsolvers),
-and the XLA interior-point path, whose steps the kernel takes one for one (``qp_kernel``'s
-port, as tests/test_qp_kernel.py checks for the Pallas kernel).
+and the XLA interior-point path, whose steps the kernel takes one for one (a port of the Pallas
+kernel, which tests/test_qp_kernel.py checks likewise).
 """
 
 from __future__ import annotations
@@ -19,9 +19,10 @@ import jax.numpy as jnp
 import pytest
 
 import vfi_jax  # noqa: F401  (float64)
-from vfi_jax import qp, qp_cuda
+from vfi_jax import qp
 from vfi_jax.qp import Status
-from vfi_jax.qp_problems import posture_cost, posture_violation, random_posture_qps, take
+from vfi_jax.qp.backends import cuda as qp_cuda
+from vfi_jax.qp.problems import posture_cost, posture_violation, random_posture_qps, take
 
 from kernel_checks import (check_same_steps, check_spoiled_lanes, check_warm_start_single_solves_and_the_cap, jnp_args,
                            spoil_lanes_0_and_1)
@@ -30,7 +31,7 @@ VIOL, GAP = 1e-8, 1e-7
 F32_VIOL, F32_GAP = 2e-4, 2e-3
 SEED, DRAW = 20261214, 65536  # scripts/bench_qp.py's problems: the first K of one draw of DRAW
 K = 1024
-REFS = Path(__file__).resolve().parents[1] / "benchmarks" / "qp_reference.json"
+REFS = Path(__file__).resolve().parent / "data" / "qp_reference.json"
 
 _ok, _why = qp_cuda.available()
 gpu = pytest.mark.skipif(not _ok, reason=_why)

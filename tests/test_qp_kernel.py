@@ -1,4 +1,4 @@
-"""The fused Pallas kernel of the posture QP (vfi_jax.qp_kernel, ``backend="pallas"``).
+"""The fused Pallas kernel of the posture QP (vfi_jax.qp.backends.pallas, ``backend="pallas"``).
 
 On the CPU the kernel runs in Pallas's interpret mode, the same program a GPU compiles
 through Triton; that the kernel lowers to Triton at all is checked by lowering it for CUDA
@@ -14,9 +14,10 @@ import jax.numpy as jnp
 import pytest
 
 import vfi_jax  # noqa: F401  (float64)
-from vfi_jax import qp, qp_kernel
+from vfi_jax import qp
 from vfi_jax.qp import Status
-from vfi_jax.qp_problems import posture_cost, posture_violation, random_posture_qps, reference_posture, take
+from vfi_jax.qp.backends import pallas as qp_kernel
+from vfi_jax.qp.problems import posture_cost, posture_violation, random_posture_qps, reference_posture, take
 
 from kernel_checks import (check_same_steps, check_spoiled_lanes, check_warm_start_single_solves_and_the_cap, jnp_args,
                            spoil_lanes_0_and_1)

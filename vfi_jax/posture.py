@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 
-from vfi_jax import batching, cholesky
+from vfi_jax import batching
 from vfi_jax import config as cfg
 from vfi_jax import constraints as C
 from vfi_jax import dq, geometry
@@ -45,7 +45,7 @@ from vfi_jax.devices import spread
 from vfi_jax.environment import Environment, active_obstacles, contact_line, plane_distance
 from vfi_jax.guide import GuidePath, desired_orientation, foot_potential, slowest_progress, torso_target
 from vfi_jax.qp import Status as QPStatus
-from vfi_jax.qp import Backend, default_tolerance, solve_posture_qp
+from vfi_jax.qp import Backend, cholesky, default_tolerance, solve_posture_qp
 from vfi_jax.robot import POS, ROT, Robot, integrate_configuration, kinematics_and_jacobians
 from vfi_jax.support import SupportParams, com_margin, support_polygon
 
@@ -106,7 +106,7 @@ class PostureParams:
     blocking: tuple = (-1, 0, 1, -1, 3, 4)  # blocking foot of each leg (-1: none), §4.3
     contact_rows: str = "linear"  # "linear": (11) as a cube, (17) as a slab; "squared": as printed
     qp_backend: str = "ipm"  # vfi_jax.qp.solve_posture_qp's backend: ipm, pallas, cuda (GPU) or jaxopt_osqp
-    qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.cholesky; "auto": qp's default)
+    qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.qp.cholesky; "auto": qp's default)
     qp_compact: bool = True  # vmapped batches compact their unfinished calls and QP solves (vfi_jax.batching)
     qp_restart: bool = False  # restart a QP stopped by its iteration cap with robust steps (vfi_jax.qp)
     support: SupportParams = field(default_factory=lambda: SupportParams(max_normal_force=1.0))
