@@ -9,9 +9,9 @@ the iterates still converge to the solution of the unregularised problem).
 
 ``IPM`` is one problem's method: its data, computed once, and the functions of an iteration
 (``start``, ``active``, ``step``, ``finish``) on an ``IPMState``, the loop's carry. Both
-are pytrees, so a loop takes the ``IPM`` as its operand and the state as its carry; the XLA
-backend (``vfi_jax.qp.backends.xla``) runs the loop. The fused Pallas and CUDA kernels are
-ports of this module, step for step.
+are pytrees, so the loop (``solve``) takes the ``IPM`` as its operand and the state as its
+carry. ``solve`` is the XLA backend (``vfi_jax.qp.backends.xla``); the fused Pallas and CUDA
+kernels are ports of this module, step for step.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import functools
 import jax
 import jax.numpy as jnp
 
+from vfi_jax import batching
 from vfi_jax.qp.kkt import Problem, Solution, Status, all_finite
 from vfi_jax.qp.settings import IPMSettings
 
@@ -404,3 +405,34 @@ class IPM:
         status = jnp.where(finite & ~revert, status, Status.NUMERICAL_ERROR).astype(jnp.int32)
         x, y, zu, zl = (jnp.where(finite, v, 0) for v in (x, y, zu, zl))
         return Solution(x=x, y=y, z_u=zu, z_l=zl, iterations=state.iterations, status=status)
+
+
+def loop(ipm: IPM, state: IPMState, compact: bool = True) -> IPMState:
+    """Step ``state`` while it is ``active``. With ``compact`` the iterations run in
+    ``vfi_jax.batching.while_loop``: vmapped, the unfinished lanes are gathered into smaller
+    batches as the others finish (same results; docs/qp.md, "Compaction")."""
+    if compact:
+        return batching.while_loop(IPM.active, IPM.step, ipm, state)
+    return jax.lax.while_loop(ipm.active, ipm.step, state)
+
+
+def solve(kkt, problem: Problem, settings: IPMSettings) -> Solution:
+    """Solve one problem (shapes of ``kkt.Problem``; x0 None starts cold) with resolved
+    ``settings``: tol, max_iter, compact, restart.
+
+    With ``restart`` a problem stopped by the cap (``MAX_ITER``; also one whose shifted
+    retries ran into it, which ``IPM.finish`` reports ``NUMERICAL_ERROR``) is solved once more,
+    warm from its last iterate, by the robust steps (``IPM.refined`` and ``IPM.centred``) for
+    up to max_iter more iterations; its iterations count both runs. The others are
+    untouched, bit for bit (docs/qp.md, "The restart")."""
+    ipm = IPM.create(kkt, problem, settings)
+    state = loop(ipm, ipm.start(problem.x0), settings.compact)
+    if settings.restart:
+        again = state.residuals.status == Status.MAX_ITER
+        robust = ipm.robust_copy()
+        warm = robust.start(state.iterate.x)
+        warm = dataclasses.replace(warm, iterations=jnp.int32(0), done=warm.done | ~again)
+        warm = loop(robust, warm, settings.compact)
+        warm = dataclasses.replace(warm, iterations=state.iterations + warm.iterations, done=state.done)
+        state = select(again, warm, state)
+    return ipm.finish(state)

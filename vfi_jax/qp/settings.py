@@ -16,6 +16,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+
 @dataclasses.dataclass(frozen=True)
 class IPMSettings:
     """Settings of one QP call (all static: a pytree without leaves, hashable).

@@ -323,9 +323,10 @@ def check(kkt, settings: IPMSettings) -> None:
 
 
 def solve(kkt: Posture, problem: Problem, settings: IPMSettings, *, interpret=None) -> Solution:
-    """Solve one posture problem (a ``kkt.Posture``; the problem's rows and bounds as
-    there; resolved ``settings``: tol, max_iter) by the fused kernel: the ``Solution`` of
-    the XLA backend's ``solve``, up to round-off. Vmapped, the batch becomes the kernel's
+    """Solve one posture problem (a ``kkt.Posture``: H (n, n), W (m, n), soft, p_s (m,); the
+    problem's q (n + m,), A (p, n + m), b (p,), lo, hi (m + n + m,), x0 (n + m,) or None;
+    resolved ``settings``: tol, max_iter) by the fused kernel: the ``Solution`` of the XLA
+    backend's ``solve``, up to round-off. Vmapped, the batch becomes the kernel's
     grid. interpret: None runs Pallas's interpret mode on a CPU. The warps per program
     (``NUM_WARPS``) are read when the call is traced."""
     check(kkt, settings)
