@@ -41,6 +41,9 @@
 //   no fast math. The method's other constants (IPMSettings) are the handler's attributes.
 //   scripts/qp_cuda_driver.cu includes this file with QP_STANDALONE (the kernel alone, for profilers).
 // Exports the FFI handlers qp_ipm_f64 and qp_ipm_f32 (same kernel, float64 and float32).
+// One file of some 850 lines: the kernel, its warp helpers and the handler are one translation
+// unit (the driver and the host emulation include it whole), and the kernel's steps read in
+// the order of pallas.py's.
 
 #include <cfloat>
 #include <cmath>
