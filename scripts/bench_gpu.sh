@@ -5,14 +5,14 @@
 #   LIMIT=300 scripts/bench_gpu.sh out/gpu qp     # seconds per part (default 240)
 #
 # linalg  scripts/bench_qp_linalg.py, each operation of an IPM iteration alone, B = 8,192 and
-#         65,536, every vfi_jax.cholesky method (docs/qp.md, "Where an iteration's time goes")
+#         65,536, every vfi_jax.qp.cholesky method (docs/qp.md, "Where an iteration's time goes")
 # qp      scripts/bench_qp.py, our solver only (XLA path and fused kernel), B up to 65,536, float64 and float32, one vmap,
 #         with and without the compaction of unfinished lanes (--compact)
 #         (docs/qp.md; accuracy against the stored reference optima, no CPU solvers needed)
 # posture scripts/bench_posture.py, batches of 8 / 256 / 2,048 posture calls, with and
 #         without compaction (docs/posture.md)
 # plan    scripts/plan_all.py, flat_ground seed 0 at horizons 1 and 2, 64 calls per batch
-#         (docs/planner_results.md)
+#         (benchmarks/RESULTS.md and CHANGELOG.md)
 # replay  scripts/bench_replay.py, MuJoCo C vs mujoco-mjx at 1 / 256 / 4,096 replays
 #         (docs/validation.md)
 #
@@ -36,7 +36,7 @@ for part in "${parts[@]}"; do
     case $part in
         linalg) cmd=(scripts/bench_qp_linalg.py --sizes 8192 65536 --out "$out/qp_linalg_gpu.json") ;;
         qp) cmd=(scripts/bench_qp.py --gpu --only ours --backend ipm pallas --sizes 1 1024 8192 65536 --dtypes float64 float32
-                 --compact on off --no-warm --chunk none --ref-file benchmarks/qp_reference.json
+                 --compact on off --no-warm --chunk none --ref-file tests/data/qp_reference.json
                  --out "$out/qp_gpu.json") ;;
         posture) cmd=(scripts/bench_posture.py --sizes 8 256 2048 --repeats 2 --compact on off
                       --out "$out/posture_gpu.json") ;;

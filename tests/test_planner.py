@@ -296,7 +296,7 @@ def test_balance_term_is_the_weighted_distance_of_the_com_outside_the_other_feet
 @pytest.fixture(scope="module")
 def wall():
     """wall_walking at its goal (0.5 m ahead, past the pit's start) from the start of
-    seed 3, the shortest of the five measured (8 steps, docs/planner_results.md), with at
+    seed 3, the shortest of the five measured (8 steps, benchmarks/RESULTS.md and CHANGELOG.md), with at
     most 16 steps. (A goal of 0.2 m, used before the shifting stage, is now reached with
     every foot still on the floor.)"""
     sc = scfg.load_scenario("wall_walking")
@@ -314,7 +314,7 @@ def test_wall_walking_small_reaches_the_goal_on_the_wall(wall):  # ~2.5 min: 70 
 @pytest.mark.slow  # ~5 min on 2 cores (27 steps)
 def test_backing_up_gets_wall_walking_seed_4_out_of_its_dead_ends():
     """wall_walking seed 4 runs into dead ends (no branch lowers the potential) three
-    times on its way (docs/planner_results.md): each time the rule backs up, and the plan
+    times on its way (benchmarks/RESULTS.md and CHANGELOG.md): each time the rule backs up, and the plan
     still reaches the goal, self-consistent."""
     sc = scfg.load_scenario("wall_walking")
     p = plan(sc, seed=4)
@@ -374,7 +374,7 @@ def _chimney_walking_on_edges(tmp_path):
 def test_chimney_walking_seed_3_places_its_rear_feet_off_the_walls_edge():
     """Regression: with the foot guides on the walls' bottom edge (z = 0.036 on a patch
     from 0.03) R3 could be lifted but not placed there, and seed 3 walked to and fro until
-    its step limit (120 steps, docs/planner_results.md); with them 3 cm inside
+    its step limit (120 steps, benchmarks/RESULTS.md and CHANGELOG.md); with them 3 cm inside
     (``guide.patch_margin``) it reaches the goal, self-consistent."""
     sc = scfg.load_scenario("chimney_walking")
     p = plan(sc, seed=3)
@@ -386,7 +386,7 @@ def test_chimney_walking_seed_3_places_its_rear_feet_off_the_walls_edge():
 def test_deepening_frees_chimney_walking_seed_3s_stranded_rear_foot(tmp_path):
     """At horizon 1 alone R3 is stranded on floor_start's edge (x = 0.30) with the front
     feet on floor_end, unable to lift without a right foot on the wall, and the plan creeps
-    and sidesteps until it times out after 111 steps (docs/planner_results.md). One layer
+    and sidesteps until it times out after 111 steps (benchmarks/RESULTS.md and CHANGELOG.md). One layer
     of deepening (``search.deepening``, off by default) sees R2 → wall_right, then
     R3 → wall_right, and the plan reaches the goal with every foot on floor_end,
     self-consistent. Without Φ's balance term (the scenario's since 2026-12-20; with it
@@ -403,7 +403,7 @@ def test_deepening_frees_chimney_walking_seed_3s_stranded_rear_foot(tmp_path):
 def test_paced_waypoint_handover_takes_chimney_walking_seed_1_past_its_parked_front_feet():
     """Regression: with the paper's U_F this plan stalled for 70 steps with both front
     feet 1 cm before their guides' interior waypoint at x = 1.05, and timed out after 103
-    (docs/planner_results.md); with the paced hand-over (posture.waypoint_handover) it
+    (benchmarks/RESULTS.md and CHANGELOG.md); with the paced hand-over (posture.waypoint_handover) it
     reaches the goal, the front feet past that waypoint, self-consistent."""
     sc = scfg.load_scenario("chimney_walking")
     assert sc.params.waypoint_handover > 0

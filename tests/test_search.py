@@ -140,7 +140,7 @@ def _lure_phi(k):
 def test_tree_target_reaches_the_node_the_horizon_rule_keeps_aiming_at():
     """A receding aim: the horizon rule executes the first step towards its best leaf,
     then re-plans and turns away from it, step after step, Φ never below the start's
-    (supposed, wrongly, to be gap_crossing's stall at horizon 3: docs/planner_results.md,
+    (supposed, wrongly, to be gap_crossing's stall at horizon 3: benchmarks/RESULTS.md and CHANGELOG.md,
     "The search target"); scored by the best node
     anywhere in the tree (``target="tree"``), that node stays the aim until it is reached."""
     trace, path, _ = _run(_lure, _lure_phi, "g", horizon=2, max_steps=12)

@@ -57,7 +57,7 @@ qp:
   backend: ipm            # ipm (vfi_jax.qp), pallas (the same as one fused kernel: faster on a GPU in float32 only),
                           # cuda (the same as one CUDA kernel, a warp per problem: GPU and nvcc only, 5x the ipm
                           # QP rate on an H100 in float64) or jaxopt_osqp (jaxopt BoxOSQP); docs/qp.md
-  linalg: auto            # IPM Newton solves: auto, lapack, columns or scalar (vfi_jax.cholesky; docs/qp.md)
+  linalg: auto            # IPM Newton solves: auto, lapack, columns or scalar (vfi_jax.qp.cholesky; docs/qp.md)
   compact: true           # vmapped batches gather their unfinished posture calls and QP solves into
                           # smaller batches as the others finish (vfi_jax.batching; docs/qp.md, same results)
   restart: false          # true: a QP stopped by its iteration cap is solved once more, warm, with robust

@@ -34,7 +34,7 @@ guide:
   # generated foot waypoints at least 3 cm inside their patches: without it the feet's
   # guides run along the walls' bottom edge (z = 0.036 on a patch from 0.03) and end on
   # floor_end's edge, where the rear feet cannot be placed (seed 3 stalled there;
-  # docs/planner_results.md)
+  # benchmarks/RESULTS.md and CHANGELOG.md)
   patch_margin: 0.03
   torso: [[0.0, 0.0, 0.0997], [0.3, 0.0, 0.12], [0.8, 0.0, 0.12], [1.05, 0.0, 0.0997]]
 search:
@@ -42,5 +42,5 @@ search:
   max_steps: 120
   # Φ's balance term (docs/planner.md): a stance whose CoM lies outside the support of its
   # feet other than the slowest one costs 5 × that distance, so the rear feet are not left
-  # behind the support; measured: 23–37 steps instead of 27–55 (docs/planner_results.md)
+  # behind the support; measured: 23–37 steps instead of 27–55 (benchmarks/RESULTS.md and CHANGELOG.md)
   balance_weight: 5.0

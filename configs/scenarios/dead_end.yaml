@@ -12,7 +12,7 @@
 # and the rear foot R3, last to move, is stranded 0.44 m behind the torso: the CoM,
 # which the planted rear leg holds back, lies behind the support of the other five feet,
 # so R3 cannot be lifted and no step lowers the potential (without the wall the plan ends
-# NO_PROGRESS: docs/planner_results.md, "A dead end for the backing-up rule"). The wall
+# NO_PROGRESS: docs/planner.md, "Backing up"). The wall
 # is the way out, and a step onto it raises the potential: only the backing-up rule's
 # non-progress moves take it (L1 onto the wall widens the support, R3 lifts).
 name: dead_end

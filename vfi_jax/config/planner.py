@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import typing
 
-from vfi_jax import cholesky
+from vfi_jax.qp import cholesky
 from vfi_jax import config as cfg
 from vfi_jax.posture import PostureParams
 from vfi_jax.qp import Backend

@@ -79,7 +79,7 @@ class PostureParams:
     blocking: tuple = (-1, 0, 1, -1, 3, 4)  # blocking foot of each leg (-1: none), §4.3
     contact_rows: str = "linear"  # "linear": (11) as a cube, (17) as a slab; "squared": as printed
     qp_backend: str = "ipm"  # vfi_jax.qp.solve_posture_qp's backend: ipm, pallas, cuda (GPU) or jaxopt_osqp
-    qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.cholesky; "auto": qp's default)
+    qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.qp.cholesky; "auto": qp's default)
     qp_compact: bool = True  # vmapped batches compact their unfinished calls and QP solves (vfi_jax.batching)
     qp_restart: bool = False  # restart a QP stopped by its iteration cap with robust steps (vfi_jax.qp)
     support: SupportParams = field(default_factory=lambda: SupportParams(max_normal_force=1.0))
