@@ -22,7 +22,8 @@ from vfi_jax import scenes
 
 
 def main():
-    problem, q0, stance = scenes.wall_scene(vfi_jax.load_robot())  # problem (robot, environment, guide, params), q0 (25,), stance
+    # problem (robot, environment, guide, params), q0 (25,), stance
+    problem, q0, stance = scenes.wall_scene(vfi_jax.load_robot())
     foot = 0  # L1, index into problem.robot.leg_names
     generate = jax.jit(vfi_jax.generate_posture)
     t = time.perf_counter()

@@ -48,7 +48,8 @@ def main(paths):
         print(f"{name}: A {y_a.mean():.1f}, B {y_b.mean():.1f}; A − B {s['difference_mean']:.2f}, "
               f"95 % HDI {np.round(s['difference_hdi'], 2)}")
         print(f"  effect size {s['effect_size_mean']:.2f}, HDI {np.round(s['effect_size_hdi'], 2)}, P(below / in / "
-              f"above the ROPE) {s['p_below_rope']:.2f} / {s['p_in_rope']:.2f} / {s['p_above_rope']:.2f}: {s['decision']}")
+              f"above the ROPE) {s['p_below_rope']:.2f} / {s['p_in_rope']:.2f} / {s['p_above_rope']:.2f}: "
+              f"{s['decision']}")
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ import os
 import platform
 import statistics
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import jax
@@ -116,9 +116,9 @@ def main(argv=None) -> int:
     rows = []
     for dtype_name in args.dtypes:
         dtype = jnp.dtype(dtype_name)
-        robot = jax.tree.map(lambda a: a.astype(dtype), robot64)
+        robot = jax.tree.map(lambda a: a.astype(dtype), robot64)  # noqa: B023 (called at once)
         mx = jax.tree.map(
-            lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a,
+            lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a,  # noqa: B023 (called at once)
             mjx.put_model(model),
         )
         for batch in args.batches:
@@ -138,7 +138,7 @@ def main(argv=None) -> int:
                 )
 
     meta = {
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
         **vm.device(),
         "os": platform.platform(),
         "versions": vm.versions(("vfi_jax", "jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")),

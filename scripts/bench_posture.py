@@ -22,12 +22,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vfi_jax.qp import cholesky
 from vfi_jax import devices as dev
 from vfi_jax import machine as vm
 from vfi_jax import posture as pm
 from vfi_jax import scenes
 from vfi_jax.config.robot import load_robot
+from vfi_jax.qp import cholesky
 
 PAIRS = [(f, scenes.FLOOR) for f in range(6)] + [(0, scenes.WALL), (3, scenes.FAR)]
 

@@ -27,14 +27,13 @@ import itertools
 import json
 import time
 
-import numpy as np
-
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from vfi_jax import devices as dev
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
 from vfi_jax import qp
-from vfi_jax import devices as dev
 from vfi_jax.qp import cholesky
 from vfi_jax.qp.backends import cuda as qp_cuda
 from vfi_jax.qp.backends import pallas as qp_kernel

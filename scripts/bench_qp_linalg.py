@@ -20,13 +20,12 @@ import argparse
 import json
 import time
 
-import numpy as np
-
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from vfi_jax.qp import cholesky
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
+from vfi_jax.qp import cholesky
 
 
 def best_time(fn, args, reps):

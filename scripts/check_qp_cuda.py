@@ -19,10 +19,9 @@ import itertools
 import json
 import time
 
-import numpy as np
-
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
 from vfi_jax import qp
@@ -99,7 +98,7 @@ def main():
             for w, r in itertools.product(a.warps, a.maxrreg):
                 qp_cuda.WARPS, qp_cuda.MAXRREG = w, r or None
                 jax.clear_caches()  # the settings are read when a call is traced
-                sec = best_time(lambda: qp.solve_posture_qp(**args, backend="cuda"), a.reps)
+                sec = best_time(lambda: qp.solve_posture_qp(**args, backend="cuda"), a.reps)  # noqa: B023 (called at once)
                 row = dict(dtype=dt, B=B, warps=w, maxrreg=r, qps=B / sec, seconds=sec)
                 out["timing"].append(row)
                 print(json.dumps(row), flush=True)

@@ -56,11 +56,13 @@ def main():
     ap.add_argument("--scenarios", nargs="+", default=None, help="default: every built-in scenario")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     ap.add_argument("--horizons", type=int, nargs="+", default=[1])
-    ap.add_argument("--timeout", type=float, default=None, help="per-plan wall-clock limit (s); default: the scenario's")
+    ap.add_argument("--timeout", type=float, default=None,
+                    help="per-plan wall-clock limit (s); default: the scenario's")
     ap.add_argument("--max-calls", type=int, default=None,
                     help="per-plan posture-call budget (CALL_LIMIT): unlike --timeout it does not depend on "
                          "the machine's load; default: the scenario's (none)")
-    ap.add_argument("--batch-size", type=int, default=None, help="posture calls per compiled expand (default: the scenario's)")
+    ap.add_argument("--batch-size", type=int, default=None,
+                    help="posture calls per compiled expand (default: the scenario's)")
     ap.add_argument("--deepening", type=int, default=None,
                     help="layers searched beyond the horizon where it finds no progress (default: the scenario's)")
     ap.add_argument("--target", choices=SEARCH_TARGETS, default=None,
@@ -102,7 +104,8 @@ def main():
                 p = planner.plan(sc, seed=seed, horizon=k, **extra)
                 m = p.meta
                 row = {key: m[key] for key in ("scenario", "seed", "horizon", "status", "reached_goal", "n_steps",
-                                              "deepening", "target", "balance_weight", "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s",
+                                              "deepening", "target", "balance_weight", "n_stance_changes",
+                                              "n_backups", "n_sidesteps", "planning_time_s",
                                               "compile_time_s", "n_posture_calls", "n_qp_solves", "final_goal_error")}
                 row.update({key: m["search"][key] for key in ("timeout_s", "max_posture_calls")})
                 row["qp_backend"] = sc.params.qp_backend

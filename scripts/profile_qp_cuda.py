@@ -24,10 +24,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
-
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vfi_jax import qp
 from vfi_jax.qp.backends import cuda as qp_cuda

@@ -23,10 +23,9 @@ import argparse
 import json
 import time
 
-import numpy as np
-
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vfi_jax import machine as vm  # (importing vfi_jax turns float64 on)
 from vfi_jax import qp

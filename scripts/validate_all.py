@@ -63,8 +63,8 @@ def table(reports, root=None) -> str:
     """The markdown table of docs/validation.md (lengths in mm / cm as headed); plans are
     named by their path below ``root``."""
     fmt = lambda v, scale, nd: "—" if v is None else f"{v * scale:.{nd}f}"
-    lines = [("| plan | controller | kinematic | balance margin (mm) | penetration beyond allowance (mm) | physics replay "
-              "| top torso speed (m/s) | torso error (cm) | torso angle (rad) | slip (mm) |"),
+    lines = [("| plan | controller | kinematic | balance margin (mm) | penetration beyond allowance (mm) "
+              "| physics replay | top torso speed (m/s) | torso error (cm) | torso angle (rad) | slip (mm) |"),
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in reports:
         name = Path(r["plan"]).relative_to(root) if root else Path(r["plan"]).name
@@ -108,7 +108,8 @@ def main(argv=None) -> int:
     out = {"machine": vm.device(), "versions": vm.versions(("vfi_jax", "jax", "numpy", "scipy", "mujoco")),
            "dtypes": sorted({str(r.get("dtype")) for r in reports}), "reports": reports}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(out, indent=1, default=lambda o: o.item() if isinstance(o, np.generic) else str(o)) + "\n")
+    Path(args.out).write_text(
+        json.dumps(out, indent=1, default=lambda o: o.item() if isinstance(o, np.generic) else str(o)) + "\n")
     print(f"wrote {args.out}: {sum(r['verdict'] == 'PASS' for r in reports)} of {len(reports)} pass")
     return 0
 

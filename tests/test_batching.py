@@ -62,7 +62,7 @@ def test_vmapped_equals_plain_vmap_and_single_runs(B):
     assert steps.max() > 3 * max(1, np.median(steps)) or B < 64  # the lanes do spread out
     for i in rng.choice(B, size=min(B, 3), replace=False):
         one = plain((ops[0], ops[1][i]), start(n[i]))
-        assert_same(jax.tree_util.tree_map(lambda a: a[i], got), one)
+        assert_same(jax.tree_util.tree_map(lambda a: a[i], got), one)  # noqa: B023 (called at once)
 
 
 def test_unbatched_call_is_the_plain_loop():

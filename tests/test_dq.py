@@ -3,20 +3,18 @@ plus algebraic properties, NaN safety and the integration rule (18)."""
 
 from __future__ import annotations
 
-import numpy as np
+import dqrobotics as dqr
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
+from dqrobotics import DQ
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-import dqrobotics as dqr
-from dqrobotics import DQ
-
-from vfi_jax import dq
-
 from conftest import random_poses, random_unit_quaternions, random_unit_vectors
+from vfi_jax import dq
 
 N = 1000
 TOL = 1e-12
@@ -91,7 +89,8 @@ def test_log_translation_rotation_agree_with_dqrobotics(rng):
 
 def test_pose_from_rotation_and_translation(rng):
     x, r, p = random_poses(rng, N)
-    ref = _oracle(lambda rr, pp: _v8(_d(np.r_[rr, 0, 0, 0, 0]) + dqr.E_ * 0.5 * _d(np.r_[0, pp, 0, 0, 0, 0]) * _d(np.r_[rr, 0, 0, 0, 0])), r, p)
+    ref = _oracle(lambda rr, pp: _v8(_d(np.r_[rr, 0, 0, 0, 0])
+                                     + dqr.E_ * 0.5 * _d(np.r_[0, pp, 0, 0, 0, 0]) * _d(np.r_[rr, 0, 0, 0, 0])), r, p)
     np.testing.assert_allclose(x, ref, atol=TOL)
     np.testing.assert_allclose(dq.translation(x), p, atol=TOL)
     np.testing.assert_allclose(dq.rotation(x), r, atol=TOL)

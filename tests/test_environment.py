@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
@@ -57,7 +57,8 @@ def test_inside_iff_an_active_face_is_violated(p):
 
 def test_surface_patch_and_contact_line():
     env = _ledge()
-    inside = envm.inside_surface(env, 0, jnp.array([[0.0, -0.5, 0.0], [0.9, -0.9, 0.0], [1.2, -0.5, 0.0], [0.0, 0.1, 0.0]]))
+    inside = envm.inside_surface(env, 0, jnp.array([[0.0, -0.5, 0.0], [0.9, -0.9, 0.0], [1.2, -0.5, 0.0],
+                                                    [0.0, 0.1, 0.0]]))
     np.testing.assert_array_equal(inside, [True, True, False, False])
     l = envm.contact_line(env, 0)
     np.testing.assert_allclose(l[1:4], [0, 0, 1])
@@ -67,7 +68,8 @@ def test_surface_patch_and_contact_line():
 
 def test_bad_surfaces_are_rejected():
     with pytest.raises(ValueError, match="counter-clockwise"):
-        envm.make_environment([], [envm.Surface(np.array([0, 0, 1.0]), np.array([[0, 0, 0], [0, 1, 0], [1, 1, 0], [1, 0, 0.0]]))])
+        envm.make_environment([], [envm.Surface(np.array([0, 0, 1.0]),
+                                                np.array([[0, 0, 0], [0, 1, 0], [1, 1, 0], [1, 0, 0.0]]))])
     with pytest.raises(ValueError, match="coplanar"):
         envm.make_environment([], [envm.Surface(np.array([0, 0, 1.0]), np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.2]]))])
     with pytest.raises(ValueError, match="non-zero finite"):
@@ -77,7 +79,8 @@ def test_bad_surfaces_are_rejected():
 def test_inset_surface_moves_every_edge_inward_by_the_margin():
     rect = envm.rectangle_surface([1.2, 0.0, 0.0], [0, 0, 1], [1, 0, 0], [0.4, 0.34])
     small = envm.inset_surface(rect, 0.03)
-    np.testing.assert_allclose(small.vertices, envm.rectangle_surface([1.2, 0, 0], [0, 0, 1], [1, 0, 0], [0.37, 0.31]).vertices,
+    np.testing.assert_allclose(small.vertices,
+                               envm.rectangle_surface([1.2, 0, 0], [0, 0, 1], [1, 0, 0], [0.37, 0.31]).vertices,
                                atol=1e-12)
     # a tilted triangle: each inset vertex lies exactly m inside both edges it joins,
     # inside the third one, and in the patch's plane

@@ -3,20 +3,18 @@ central finite differences, and their sign conventions."""
 
 from __future__ import annotations
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
+from dqrobotics import DQ
+from dqrobotics.robot_modeling import DQ_Kinematics
+from dqrobotics.utils import DQ_Geometry
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from dqrobotics import DQ
-from dqrobotics.robot_modeling import DQ_Kinematics
-from dqrobotics.utils import DQ_Geometry
-
-from vfi_jax import dq, geometry
-
 from conftest import random_poses, random_unit_vectors
+from vfi_jax import dq, geometry
 
 N = 1000
 NQ = 7  # columns of the random primitive Jacobians

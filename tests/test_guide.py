@@ -3,14 +3,13 @@ finite differences and the analytic form of vfi_math.md §4, desired orientation
 
 from __future__ import annotations
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
-from vfi_jax import dq, guide
-
 from conftest import random_unit_quaternions
+from vfi_jax import dq, guide
 
 
 def _random_polyline(rng, n):

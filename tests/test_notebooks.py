@@ -25,6 +25,7 @@ def test_notebook_is_stored_without_outputs(name):
             assert cell.outputs == [] and cell.execution_count is None, (name, cell.source[:40])
 
 
+@pytest.mark.integration  # a fresh kernel each, 20-60 s a notebook
 @pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs_top_to_bottom(name, tmp_path, monkeypatch):
     monkeypatch.setenv("VFI_JAX_NOTEBOOK_OUT", str(tmp_path / "out"))

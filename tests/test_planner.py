@@ -13,9 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
-from conftest import contact_wrench_matrix
 from scipy.optimize import linprog
 
+from conftest import contact_wrench_matrix
 from vfi_jax import cli
 from vfi_jax import scenario as scm
 from vfi_jax.config import scenario as scfg
@@ -66,7 +66,8 @@ def check_plan(sc, p):
         for i in rows:
             with_foi = p.stage[i] == 0
             use = [f for f in range(6) if p.stance_in_contact[before, f] and (with_foi or f != moving)]
-            assert _balanced(p.com[i, :2], p.stance_points[before, use], p.stance_normals[before, use], mu[use], cap), (k, i)
+            assert _balanced(p.com[i, :2], p.stance_points[before, use], p.stance_normals[before, use], mu[use],
+                             cap), (k, i)
     # (b) contact points on their surfaces, inside the boundaries
     for k in range(K_steps + 1):
         for f in range(6):
@@ -142,14 +143,15 @@ def test_planner_plan_takes_a_loaded_scenario_and_vfi_jax_plan_also_a_name_or_a_
     ``vfi_jax.plan`` loads them and plans the same as with the loaded scenario. One layer
     each (the call budget ends the plans)."""
     import vfi_jax
+    import vfi_jax.config.scenario
 
     sc = flat[0]
-    for bad in ("flat_ground", scm._resolve("flat_ground", "scenarios"), None):
+    for bad in ("flat_ground", vfi_jax.config.scenario._resolve("flat_ground", "scenarios"), None):
         with pytest.raises(TypeError, match="expected a loaded Scenario"):
             plan(bad, seed=0)
     ref = vfi_jax.plan(sc, seed=0, max_posture_calls=1)
     assert ref.meta["status"] == "CALL_LIMIT" and ref.meta["n_steps"] == 1
-    for given in ("flat_ground", str(scm._resolve("flat_ground", "scenarios"))):
+    for given in ("flat_ground", str(vfi_jax.config.scenario._resolve("flat_ground", "scenarios"))):
         p = vfi_jax.plan(given, seed=0, max_posture_calls=1)
         assert p.meta["scenario"] == "flat_ground" and p.meta["status"] == ref.meta["status"], given
         for name in p.ARRAYS:
@@ -158,6 +160,7 @@ def test_planner_plan_takes_a_loaded_scenario_and_vfi_jax_plan_also_a_name_or_a_
         vfi_jax.plan(sc, horizon=scm.MAX_HORIZON + 1)
 
 
+@pytest.mark.integration  # plans twice through the CLI, ~30 s; CI's install step runs `vfi-jax plan` too
 def test_cli_plan_writes_all_files_and_the_same_seed_gives_the_same_plan(flat, tmp_path, capsys):
     out = tmp_path / "run"
     rc = cli.main(["plan", "--seed", "0", "--out", str(out), "-q"])
@@ -194,6 +197,7 @@ def test_a_layer_stops_between_batches_at_the_deadline(flat):
     assert full.qp_solves == int(res.qp_solves.sum())
 
 
+@pytest.mark.integration  # 15-18 s of planning each
 def test_the_timeout_does_not_count_compile_time(flat, monkeypatch):
     """A compile that takes longer than the whole timeout does not end the plan: here
     every batch of posture calls reports 6 s of compiling (and sleeps them), against a
@@ -219,6 +223,7 @@ def test_the_timeout_does_not_count_compile_time(flat, monkeypatch):
     assert p.meta["planning_time_s"] > 5.0  # past the limit in wall-clock time
 
 
+@pytest.mark.integration  # ~15 s
 def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
     """A goal beyond the floor is a failed plan with its status; here the posture-call
     budget (read from the YAML) ends it after the first layer: one step, CALL_LIMIT."""
@@ -238,15 +243,18 @@ def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
     assert back.meta["search"]["max_posture_calls"] == 1
 
 
+@pytest.mark.integration  # 15-18 s of planning each
 def test_deepening_is_cut_to_four_layers_in_all(flat):
     """horizon + deepening ≤ 4: a larger deepening is cut (not rejected), and plan.json
     and the search see the cut value. One layer each (the call budget ends the plan)."""
     for horizon, asked, cut in [(3, 5, 1), (4, 2, 0), (1, 2, 2)]:
         p = plan(flat[0], seed=0, horizon=horizon, deepening=asked, max_posture_calls=1)
         assert p.meta["status"] == "CALL_LIMIT" and p.meta["n_layers"] == 1
-        assert p.meta["deepening"] == cut and p.meta["search"]["deepening"] == cut, (horizon, asked, p.meta["deepening"])
+        assert p.meta["deepening"] == cut and p.meta["search"]["deepening"] == cut, \
+            (horizon, asked, p.meta["deepening"])
 
 
+@pytest.mark.integration  # ~11 s
 def test_search_target_is_recorded_and_an_unknown_one_refused(flat):
     """search.target reaches the search and plan.json; an unknown one fails before any
     posture call."""
@@ -256,6 +264,7 @@ def test_search_target_is_recorded_and_an_unknown_one_refused(flat):
         plan(flat[0], seed=0, target="leaf")
 
 
+@pytest.mark.integration  # 15-18 s of planning each
 def test_balance_term_is_the_weighted_distance_of_the_com_outside_the_other_feets_support():
     """Φ's balance term against an LP oracle that shares no code with vfi_jax.support
     (``sim.validate.balance_margin``: signed L1 distance, 16-edge pyramids): zero with the
@@ -303,6 +312,7 @@ def wall():
     return sc, plan(sc, seed=3, max_steps=16)
 
 
+@pytest.mark.integration  # a second scenario's compile and plan, ~110 s
 def test_wall_walking_small_reaches_the_goal_on_the_wall(wall):  # ~2.5 min: 70 s compile + 70 s plan
     sc, p = wall
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]

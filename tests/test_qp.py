@@ -10,9 +10,9 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 import qpsolvers
 from hypothesis import HealthCheck, given, settings
@@ -410,6 +410,7 @@ def test_iteration_limit_is_reported():
     assert np.all(np.asarray(r.iterations) == 6)
 
 
+@pytest.mark.integration  # ~33 s
 def test_restart_solves_problems_the_cap_stopped_and_leaves_the_others_alone():
     """The 11 benchmark problems (of 65,536; scripts/bench_qp.py's draw, saved in
     tests/data/qp_slow_tail.npz) that end MAX_ITER at 50 iterations on the Intel VM,
@@ -465,6 +466,7 @@ def test_vmap_equals_loop_of_single_solves():
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-10)
 
 
+@pytest.mark.integration  # ~20 s each
 def test_leading_batch_axes_and_chunking():
     p = random_posture_qps(np.random.default_rng(13), 40)
     grid = {k: v.reshape((5, 8) + v.shape[1:]) for k, v in p.items()}
@@ -474,6 +476,7 @@ def test_leading_batch_axes_and_chunking():
     np.testing.assert_allclose(np.asarray(r_grid.qd).reshape(40, 25), r_flat.qd, atol=1e-10)
 
 
+@pytest.mark.integration  # ~50 s of batched solves
 def test_compaction_gives_the_same_results():
     """Compacting the unfinished lanes (compact=True, vfi_jax.batching) changes which
     lanes share a batch, not what each lane computes: the same statuses and iterations,
@@ -505,6 +508,7 @@ def test_compaction_gives_the_same_results():
     np.testing.assert_allclose(d_on.x, d_off.x, atol=1e-12)
 
 
+@pytest.mark.integration  # ~20 s each
 def test_warm_start_gives_the_same_solution(family):
     p, refs, r = family
     k = 64
@@ -529,6 +533,7 @@ def test_warm_start_gives_the_same_solution(family):
     assert int(w.status[0]) == Status.NON_FINITE_INPUT and int(w.status[1]) == Status.SOLVED
 
 
+@pytest.mark.integration  # ~20 s each
 def test_float32_to_stated_tolerance(family):
     p, refs, _ = family
     k = 300
@@ -610,6 +615,7 @@ def test_unrolled_cholesky_gives_the_same_solutions():
         qp.solve_posture_qp(**jnp_args(p), linalg="qr")
 
 
+@pytest.mark.integration  # ~27 s; tests/test_stack.py keeps a quick guard against the hang in the fast tier
 @pytest.mark.timeout(180)
 def test_batched_cholesky_in_while_loop_does_not_hang():
     """jax_stack.md: batched LAPACK Cholesky inside a while_loop deadlocked on 2 cores with
@@ -628,3 +634,18 @@ def test_result_is_a_pytree_and_status_values():
     assert isinstance(jax.tree_util.tree_unflatten(tree, leaves), qp.PostureQPResult)
     assert r.status.dtype == jnp.int32
     assert posture_dense(p)[0].shape[0] == 25 + int(np.sum(p["s_max"] > 0))
+
+
+def test_the_backend_registry_names_every_backend_once():
+    """``Backend`` (for type checkers) spells out the registry's names; a backend added to one
+    and not the other fails here. Every registered module has the one entry ``solve``, and an
+    unknown name is refused with the list of names."""
+    import typing
+
+    from vfi_jax.qp import backends
+
+    assert typing.get_args(backends.Backend) == backends.NAMES
+    for name in backends.NAMES:  # importing is cheap: the CUDA library is built on a first solve
+        assert callable(backends.get(name).solve), name
+    with pytest.raises(ValueError, match="unknown QP backend 'osqp'; use 'ipm', 'pallas', 'cuda' or 'jaxopt_osqp'"):
+        backends.get("osqp")

@@ -13,19 +13,23 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import vfi_jax  # noqa: F401  (float64)
+from kernel_checks import (
+    check_same_steps,
+    check_spoiled_lanes,
+    check_warm_start_single_solves_and_the_cap,
+    jnp_args,
+    spoil_lanes_0_and_1,
+)
 from vfi_jax import qp
 from vfi_jax.qp import Status
 from vfi_jax.qp.backends import cuda as qp_cuda
 from vfi_jax.qp.problems import posture_cost, posture_violation, random_posture_qps, take
-
-from kernel_checks import (check_same_steps, check_spoiled_lanes, check_warm_start_single_solves_and_the_cap, jnp_args,
-                           spoil_lanes_0_and_1)
 
 VIOL, GAP = 1e-8, 1e-7
 F32_VIOL, F32_GAP = 2e-4, 2e-3

@@ -9,8 +9,8 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
-from sim_helpers import KINEMATIC_CHECKS, check, failed
 
+from sim_helpers import KINEMATIC_CHECKS, check, failed
 from vfi_jax.sim.replay import slip_velocity
 from vfi_jax.sim.report import validate_plan
 from vfi_jax.sim.scene import scene_to_mjcf

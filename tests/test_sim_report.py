@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import mujoco
+import pytest
 
 from vfi_jax.plan import save_plan
 
 
+@pytest.mark.integration  # plans and replays a folder, ~15 s
 def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, capsys):
     import importlib.util
     import json

@@ -12,11 +12,11 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
-from conftest import contact_wrench_matrix
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
-from sim_helpers import KINEMATIC_CHECKS, check, failed
 
+from conftest import contact_wrench_matrix
+from sim_helpers import KINEMATIC_CHECKS, check, failed
 from vfi_jax.sim.report import validate_plan
 from vfi_jax.sim.scene import scene_to_mjcf
 from vfi_jax.sim.validate import balance_margin, qpos_of, support_region

@@ -54,7 +54,8 @@ def test_best_is_robust_to_an_outlier_and_equivalent_groups_are_not_called_diffe
 
 def test_best_is_reproducible_and_rejects_bad_input():
     a, c = [1.0, 2.0, 3.0, 4.0], [2.0, 3.0, 4.0, 5.5]
-    b1, b2 = best(a, c, num_warmup=100, num_samples=200, num_chains=1), best(a, c, num_warmup=100, num_samples=200, num_chains=1)
+    b1 = best(a, c, num_warmup=100, num_samples=200, num_chains=1)
+    b2 = best(a, c, num_warmup=100, num_samples=200, num_chains=1)
     np.testing.assert_array_equal(b1.mu1, b2.mu1)
     with pytest.raises(ValueError, match="y1"):
         best([1.0], c)

@@ -4,8 +4,8 @@ with scipy's HiGHS LP (written here from the equilibrium equations, sharing no c
 
 from __future__ import annotations
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 import pytest
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
@@ -109,7 +109,8 @@ def _chimney_stance(rng, half_width=0.32):
 def _ours(pts, nrm, mu, in_contact=None, **kw):
     in_contact = np.ones(len(pts), bool) if in_contact is None else in_contact
     params = support.SupportParams(n_generators=K, **kw)
-    sp = support.support_polygon(jnp.asarray(pts), jnp.asarray(nrm), jnp.asarray(in_contact), jnp.full(len(pts), mu), params)
+    sp = support.support_polygon(jnp.asarray(pts), jnp.asarray(nrm), jnp.asarray(in_contact), jnp.full(len(pts), mu),
+                                 params)
     return sp
 
 

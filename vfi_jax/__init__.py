@@ -90,10 +90,10 @@ def __dir__():
 if TYPE_CHECKING:  # the names for static analysis; at run time they come from __getattr__
     from vfi_jax.api import plan
     from vfi_jax.config import ConfigError
-    from vfi_jax.plan import Plan, load_plan, save_plan
     from vfi_jax.config.planner import load_posture_params
     from vfi_jax.config.robot import load_robot
     from vfi_jax.config.scenario import builtin_scenarios, load_scenario
+    from vfi_jax.plan import Plan, load_plan, save_plan
     from vfi_jax.posture import expand, generate_posture
     from vfi_jax.qp import solve_posture_qp, solve_qp
     from vfi_jax.robot import Robot, forward_kinematics, home_configuration

@@ -5,8 +5,8 @@ works on loaded scenarios only."""
 from __future__ import annotations
 
 from vfi_jax import planner
-from vfi_jax.plan import Plan
 from vfi_jax.config.scenario import DEFAULT_SCENARIO, load_scenario
+from vfi_jax.plan import Plan
 from vfi_jax.scenario import Scenario
 
 

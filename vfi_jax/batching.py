@@ -22,7 +22,8 @@ posture generator (``vfi_jax.posture.expand``) for its calls; measurements in do
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp

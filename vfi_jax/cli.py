@@ -144,9 +144,9 @@ class _Progress:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
+    from vfi_jax.config.scenario import load_scenario
     from vfi_jax.plan import save_plan
     from vfi_jax.planner import plan
-    from vfi_jax.config.scenario import load_scenario
     from vfi_jax.plot import plot_plan
 
     sc = load_scenario(args.scenario)

@@ -52,7 +52,7 @@ class Rows:
     violation: jax.Array
     mask: jax.Array
 
-    def masked(self, mask) -> "Rows":
+    def masked(self, mask) -> Rows:
         """The same rows with ``mask`` (k,) or a scalar and-ed into their mask."""
         m = self.mask & mask
         return Rows(

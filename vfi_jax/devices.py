@@ -21,12 +21,12 @@ computation).
 from __future__ import annotations
 
 import os
-from typing import Any, Callable
-
-import numpy as np
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.sharding import AxisType, Mesh, PartitionSpec
 
 ENV = "VFI_JAX_CPU_DEVICES"

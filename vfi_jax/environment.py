@@ -141,12 +141,12 @@ def inset_surface(surface: Surface, margin: float) -> Surface:
         return surface
     out, v = boundary_planes(surface)
     e = np.roll(v, -1, axis=0) - v
-    inset = []
+    corners: list[np.ndarray] = []
     for k in range(len(v)):  # vertex k joins edge k − 1 and edge k, both moved inward
         # v_k − m out_{k−1} + s e_{k−1} = v_k − m out_k + t e_k  (least squares, in the plane)
         st = np.linalg.lstsq(np.stack([e[k - 1], -e[k]], axis=1), margin * (out[k - 1] - out[k]), rcond=None)[0]
-        inset.append(v[k] - margin * out[k - 1] + st[0] * e[k - 1])
-    inset = np.stack(inset)
+        corners.append(v[k] - margin * out[k - 1] + st[0] * e[k - 1])
+    inset = np.stack(corners)
     e_in = np.roll(inset, -1, axis=0) - inset
     if np.any(np.einsum("kj,kj->k", e_in, e) <= 0):  # an edge vanished or turned over
         raise ValueError(f"patch {surface.name!r} is too small for an inset of {margin} m")

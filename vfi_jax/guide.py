@@ -165,7 +165,8 @@ def foot_potential(p_F, waypoints, n_real, beta, gamma, handover=0.0, pace=jnp.i
         sigma_end = _length_to(L, c.segment + 1) / total
         # the others have come as far once within `handover` of it (two feet waiting at
         # their waypoints release each other)
-        use = (c.segment + 2 < n_real) & (jnp.sum((c.point - c.end) ** 2) < handover**2) & (sigma_end - handover / total <= pace)
+        use = ((c.segment + 2 < n_real) & (jnp.sum((c.point - c.end) ** 2) < handover**2)
+               & (sigma_end - handover / total <= pace))
         point, end = jnp.where(use, nxt, point), jnp.where(use, b, end)
     return beta * jnp.sum((p_F - point) ** 2) + gamma * jnp.sum((point - end) ** 2)
 

@@ -27,7 +27,7 @@ def cpu_model() -> str:
 
 def versions(packages=PACKAGES) -> dict:
     """{package: installed version or None} plus the Python version."""
-    out = {"python": platform.python_version()}
+    out: dict[str, str | None] = {"python": platform.python_version()}
     for name in packages:
         try:
             out[name] = importlib.metadata.version(name)
@@ -43,7 +43,8 @@ def device() -> dict:
 
     d = jax.devices()[0]
     return {"platform": d.platform, "kind": getattr(d, "device_kind", ""),
-            "devices": jax.local_device_count(), "processor": cpu_model(), "cpu_count": os.cpu_count(), "host": platform.node()}
+            "devices": jax.local_device_count(), "processor": cpu_model(), "cpu_count": os.cpu_count(),
+            "host": platform.node()}
 
 
 def machine(packages=PACKAGES) -> dict:

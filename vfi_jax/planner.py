@@ -77,7 +77,8 @@ def node_potential(sc: scm.Scenario, q, feet) -> float:
     without the balance term (:func:`add_balance_term`)."""
     g = sc.guide
     nt = int(g.n_torso_waypoints)
-    return sum(feet_left(sc, feet)) + sc.search.torso_weight * remaining_length(np.asarray(q)[4:7], np.asarray(g.torso)[:nt])
+    return sum(feet_left(sc, feet)) + sc.search.torso_weight * remaining_length(np.asarray(q)[4:7],
+                                                                                np.asarray(g.torso)[:nt])
 
 
 def slowest_foot(sc: scm.Scenario, stance_np: dict) -> int:
@@ -113,6 +114,7 @@ def add_balance_term(sc: scm.Scenario, nodes: list) -> None:
     normals = np.stack([s["normals"] for s in st])
     contact = np.stack([s["in_contact"] for s in st])
     contact[np.arange(len(idx)), [slowest_foot(sc, s) for s in st]] = False
+    assert sc.problem is not None, "a loaded scenario (scenario.with_problem)"
     env, p = sc.problem.env, sc.params
     mu = p.friction_margin * np.asarray(env.friction)[np.clip(np.stack([s["surface"] for s in st]), 0, None)]
     points = feet - np.asarray(sc.robot.foot_radius)[None, :, None] * normals
@@ -198,7 +200,8 @@ def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: _Cou
     for k in range(0, n + n_pad, B):
         if k > 0 and clock() > deadline:
             return None
-        args = (jnp.asarray(qs[k:k + B]), _stack_stances(st[k:k + B]), jnp.asarray(feet[k:k + B]), jnp.asarray(surf[k:k + B]))
+        args = (jnp.asarray(qs[k:k + B]), _stack_stances(st[k:k + B]), jnp.asarray(feet[k:k + B]),
+                jnp.asarray(surf[k:k + B]))
         fn, c = _compiled_expand(sc.problem, B, args)
         out = jax.tree.map(np.asarray, fn(sc.problem, *args))
         outs.append(out)
@@ -366,7 +369,8 @@ def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
         "goal_height_tolerance": sc.goal_height_tolerance,
         "final_goal_error": goal_error(sc, final.data.q)[0], "final_height_error": goal_error(sc, final.data.q)[1],
         "start_potential": root.potential, "final_potential": final.potential,
-        "search": dict(sc.search.__dict__), "versions": machine.versions(), "device": machine.device(), "dtype": str(q.dtype),
+        "search": dict(sc.search.__dict__), "versions": machine.versions(), "device": machine.device(),
+        "dtype": str(q.dtype),
     }
     return Plan(
         q=q, step=np.concatenate(steps), stage=np.concatenate(stages), foot_positions=np.asarray(kin.feet),

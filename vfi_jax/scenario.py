@@ -27,7 +27,6 @@ from vfi_jax import guide as gm
 from vfi_jax import posture as pm
 from vfi_jax.config import ConfigError
 from vfi_jax.robot import Robot, forward_kinematics, home_configuration
-from vfi_jax.search import SEARCH_TARGETS
 
 MAX_HORIZON = 4  # the deepest search: horizon k ∈ 1 … MAX_HORIZON, horizon + deepening ≤ MAX_HORIZON
 
@@ -91,7 +90,7 @@ class Scenario:
     goal_height_tolerance: float | None
     search: SearchSettings
     friction: float
-    problem: pm.Problem = field(repr=False, default=None)
+    problem: pm.Problem | None = field(repr=False, default=None)
 
 
 def yaw_quaternion(yaw):
@@ -117,7 +116,7 @@ def _closest_on_patch(p, surf: envm.Surface):
         t = np.clip((x - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
         c = a + t * (b - a)
         if np.linalg.norm(c - p) < dbest:
-            best, dbest = c, np.linalg.norm(c - p)
+            best, dbest = c, float(np.linalg.norm(c - p))
     return best
 
 

@@ -12,10 +12,9 @@ from __future__ import annotations
 
 import typing
 
-from vfi_jax.qp import cholesky
 from vfi_jax import config as cfg
 from vfi_jax.posture import PostureParams
-from vfi_jax.qp import Backend
+from vfi_jax.qp import Backend, cholesky
 from vfi_jax.support import SupportParams
 
 DEFAULT_PLANNER = cfg.packaged("planner", "default.yaml")

@@ -44,7 +44,6 @@ from vfi_jax.config.robot import load_robot
 from vfi_jax.robot import forward_kinematics, home_configuration
 from vfi_jax.scenario import (
     MAX_HORIZON,
-    SEARCH_TARGETS,
     Scenario,
     SearchSettings,
     foot_on_nearest_surface,
@@ -53,6 +52,7 @@ from vfi_jax.scenario import (
     with_problem,
     yaw_quaternion,
 )
+from vfi_jax.search import SEARCH_TARGETS
 
 DEFAULT_SCENARIO = "flat_ground"
 SCENARIO_DIR = ("scenarios",)

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 from vfi_jax.environment import Environment, plane_distance
 from vfi_jax.guide import slowest_progress, torso_target
 from vfi_jax.posture.types import Problem, Stance
-from vfi_jax.support import support_polygon
+from vfi_jax.support import SupportPolygon, support_polygon
 
 
 @jax.tree_util.register_dataclass
@@ -27,8 +27,8 @@ class Call:
     stance: Stance
     foot: jax.Array
     surface: jax.Array
-    with_foi: object  # SupportPolygon
-    without_foi: object
+    with_foi: SupportPolygon
+    without_foi: SupportPolygon
     contact_plane: jax.Array  # (8,) π_con shifted by the foot radius
     foot_radius: jax.Array
     torso_target: jax.Array  # (3,) p*, the shifting stage's torso position (m)

@@ -203,7 +203,7 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
     # batches as the others finish (``qp_compact``; vfi_jax.batching, docs/posture.md)
     running = lambda ops, s: s.status == PostureStatus.RUNNING  # noqa: E731
     if p.qp_compact:
-        s = batching.while_loop(running, lambda ops, s: _step(*ops, s), (problem, call), s0)
+        s = batching.while_loop(running, lambda ops, s: _step(ops[0], ops[1], s), (problem, call), s0)
     else:
         s = jax.lax.while_loop(lambda s: running(None, s), lambda s: _step(problem, call, s), s0)
     success = s.status == PostureStatus.SUCCESS

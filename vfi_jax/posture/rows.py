@@ -47,7 +47,7 @@ def _collision_primitives(robot: Robot, kin, jac, params: PostureParams):
     return pts, jps, rad, dsafe, mask
 
 
-def configuration_limits(robot: Robot):
+def configuration_limits(robot: Robot) -> tuple[jax.Array, jax.Array]:
     """(q_min, q_max), each (25,): ±inf for the torso coordinates, the joint limits after."""
     free = jnp.full(7, jnp.inf, robot.joint_lower.dtype)
     return jnp.concatenate([-free, robot.joint_lower]), jnp.concatenate([free, robot.joint_upper])

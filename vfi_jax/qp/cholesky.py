@@ -21,7 +21,8 @@ behind ``vfi_jax.qp``'s default. All three return the same ``solve`` up to round
 
 from __future__ import annotations
 
-from typing import Callable, Literal
+from collections.abc import Callable
+from typing import Literal
 
 import jax
 import jax.numpy as jnp

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from vfi_jax import batching
-from vfi_jax.qp.kkt import Problem, Solution, Status, all_finite
+from vfi_jax.qp.kkt import Dense, Posture, Problem, Solution, Status, all_finite
 from vfi_jax.qp.settings import IPMSettings
 
 
@@ -138,7 +138,7 @@ class IPM:
       the same factorisation.
     """
 
-    kkt: object
+    kkt: Dense | Posture
     q: jax.Array
     A: jax.Array
     b: jax.Array
@@ -213,6 +213,7 @@ class IPM:
         """Residuals and convergence / infeasibility tests of an iterate."""
         kkt, q, A, b, m = self.kkt, self.q, self.A, self.b, self.m
         tol, tol_inf = self.settings.tol, self.settings.tol_inf()
+        assert tol is not None  # resolved settings
         up, dn, hi0, lo0 = self.up, self.dn, self.hi0, self.lo0
         x, y, zu, zl, tu, tl = it.leaves()
         gx, Px = self.g(x), kkt.Px(x)
@@ -340,6 +341,7 @@ class IPM:
 
     def active(self, state: IPMState):
         """() bool: the state's status is not final and the cap is not reached."""
+        assert self.settings.max_iter is not None  # resolved settings
         return (~state.done) & (state.iterations < self.settings.max_iter)
 
     def step(self, state: IPMState) -> IPMState:

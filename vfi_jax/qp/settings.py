@@ -92,6 +92,7 @@ class IPMSettings:
 
     def tol_inf(self) -> float:
         """The certificates' tolerance, min(tol_inf_factor·tol, tol_inf_max) (``tol`` resolved)."""
+        assert self.tol is not None, "tol_inf needs resolved settings (IPMSettings.resolved)"
         return min(self.tol_inf_factor * self.tol, self.tol_inf_max)
 
     def reg(self, eps):

@@ -24,6 +24,7 @@ Mapping (docs/robot.md)
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -100,7 +101,7 @@ def robot_to_mjcf(robot: Robot, *, head=(), world=(), tail=()) -> str:
             b = robot.body_index(leg, body)
             offset = dh["theta"][k, i] if i < 3 else 0.0  # the θ offset of this body's joint
             if i == 0:
-                pos = robot.hip_position[k]
+                pos: jax.Array | list[float] = robot.hip_position[k]
                 euler = [0.0, 0.0, float(robot.hip_yaw[k]) + offset]
             else:
                 pos = [dh["a"][k, i - 1], 0.0, dh["d"][k, i - 1]]

@@ -142,6 +142,8 @@ class Replay:
     ``stopped`` (why and when the run diverged; empty while it has not), and the
     controller's own state."""
 
+    top_speed: tuple[float, float]
+
     def __init__(self, plan, model, scenario, sim):
         self.plan, self.model, self.settings = plan, model, sim.replay
         self.sites = foot_sites(model, plan)

@@ -1,8 +1,11 @@
 """Make the behaviour-preservation reference plans (issue 34) with today's main."""
-import json, subprocess, sys
+import json
+import subprocess
+
 import numpy as np
-import vfi_jax
+
 from vfi_jax import Plan, plan
+
 commit = subprocess.check_output(["git", "rev-parse", "HEAD"], text=True).strip()
 for name in ("flat_ground", "stepping_stones"):
     p = plan(name, seed=0, horizon=1)

@@ -26,7 +26,8 @@ MODULES = {
     "jaxopt_osqp": "vfi_jax.qp.backends.jaxopt_osqp",  # jaxopt's BoxOSQP (ADMM), a baseline
 }
 NAMES = tuple(MODULES)
-Backend = Literal[NAMES]  # the names above (typing.get_args(Backend) == NAMES)
+# the names above, written out for type checkers (typing.get_args(Backend) == NAMES)
+Backend = Literal["ipm", "pallas", "cuda", "jaxopt_osqp"]
 
 
 def get(name: str) -> ModuleType:

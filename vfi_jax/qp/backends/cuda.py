@@ -36,11 +36,11 @@ import os
 import shutil
 import subprocess
 from pathlib import Path
-
-import numpy as np
+from typing import Literal
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vfi_jax.qp.kkt import Posture, Problem, Solution
 from vfi_jax.qp.settings import IPMSettings
@@ -106,7 +106,7 @@ def defines(n: int, mr: int, p: int, h_shared: bool = False, maxrreg: int | None
     """nvcc's defines (and register cap) of a build: n velocities, MR rows per lane, P
     equalities, H in shared memory or not, a register cap or none, and the dynamic shift's
     factor (``IPMSettings.shift_growth``, compiled in)."""
-    out = (f"-DQP_N={n}", f"-DQP_MR={mr}", f"-DQP_P={p}", f"-DQP_H_SHARED={int(h_shared)}",
+    out: tuple[str, ...] = (f"-DQP_N={n}", f"-DQP_MR={mr}", f"-DQP_P={p}", f"-DQP_H_SHARED={int(h_shared)}",
            f"-DQP_SHIFT_GROWTH={float(shift_growth)!r}")
     if maxrreg:
         out += (f"-DQP_MAXRREG={int(maxrreg)}", f"-maxrregcount={int(maxrreg)}")
@@ -140,7 +140,7 @@ def build(n: int, mr: int, p: int, h_shared: bool = False, maxrreg: int | None =
 
 
 def ptxas_report(n: int = 25, m: int = 64, p: int = 1, h_shared: bool | None = None,
-                 maxrreg: int | None | str = "default") -> str:
+                 maxrreg: int | None | Literal["default"] = "default") -> str:
     """ptxas's resource report (registers, spills, stack) of the build for n velocities, m
     rows, p equalities (the module's settings unless given)."""
     so = build(*build_config(n, m, p), H_SHARED if h_shared is None else h_shared,
@@ -191,6 +191,7 @@ def solve(kkt: Posture, problem: Problem, settings: IPMSettings) -> Solution:
     b_p = jnp.zeros((P,), dtype).at[:p].set(b)
     eps = float(jnp.finfo(dtype).eps)
     theta = settings.theta(x0 is not None)
+    assert settings.max_iter is not None, "solve takes resolved settings"
     attrs = dict(
         tol=np.float64(settings.tol), max_iter=np.int32(settings.max_iter), warm=np.int32(x0 is not None),
         reg=np.float64(settings.reg(eps)), delta=np.float64(settings.delta(eps)),

@@ -334,6 +334,7 @@ def solve(kkt: Posture, problem: Problem, settings: IPMSettings, *, interpret=No
 
     q, A, b, lo, hi = problem.q, problem.A, problem.b, problem.lo, problem.hi
     x0, obj0 = problem.x0, problem.obj0
+    assert settings.tol is not None and settings.max_iter is not None, "solve takes resolved settings"
     settings = dataclasses.replace(settings, tol=float(settings.tol), max_iter=int(settings.max_iter))
     H, p_s, W, soft = kkt.H, kkt.p_s, kkt.W, kkt.soft
     n, m, p = H.shape[-1], W.shape[0], b.shape[0]
