@@ -6,6 +6,7 @@ import atexit
 import os
 import shutil
 import tempfile
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before any test module imports mujoco (rendering tests)
 # two JAX CPU devices whatever the machine (vfi_jax.devices; set before vfi_jax is imported),
@@ -38,7 +39,9 @@ def flat(tmp_path_factory, worker_id):
     """(scenario, plan) of flat_ground, seed 0: planned once for the whole test run
     (test_planner and the test_sim_* modules check it). Under pytest-xdist the first
     worker to ask plans and saves it in the run's shared temporary folder; the others load
-    it (a lossless round trip, test_saved_plan_round_trips) instead of planning it again."""
+    it (a lossless round trip, test_saved_plan_round_trips) instead of planning it again.
+    ``VFI_JAX_TEST_SHARED=DIR`` puts it in DIR instead, so that several pytest runs of one
+    tree share it (.ci/run's two tiers; never across trees: the plan is the code's output)."""
     from filelock import FileLock
 
     from vfi_jax.config.scenario import load_scenario
@@ -49,6 +52,9 @@ def flat(tmp_path_factory, worker_id):
     shared = tmp_path_factory.getbasetemp()
     if worker_id != "master":  # each worker's base folder lies in the run's own folder
         shared = shared.parent
+    if os.environ.get("VFI_JAX_TEST_SHARED"):
+        shared = Path(os.environ["VFI_JAX_TEST_SHARED"])
+        shared.mkdir(parents=True, exist_ok=True)
     with FileLock(str(shared / "flat_plan.lock")):
         if (shared / "flat_plan" / "plan.npz").exists():
             return sc, load_plan(shared / "flat_plan")

@@ -184,7 +184,6 @@ def test_task_speed_cap_bounds_the_requested_point_velocity(rng):
             assert np.sign(capped) == np.sign(e) and np.isclose(np.linalg.norm(pdot), v)
 
 
-@pytest.mark.integration  # ~17 s
 def test_constraint_margins_hold_along_a_trajectory_and_catch_a_sunk_torso(results):
     """posture.constraint_margins (the notebook's view of the rows): every group ≤ 0 at
     every accepted sample of the wall call; a torso pushed 12 cm down (trunk below the
@@ -203,7 +202,6 @@ def test_constraint_margins_hold_along_a_trajectory_and_catch_a_sunk_torso(resul
     assert float(bad["collision"][0]) > 0 and float(bad["no_sliding"][0]) > 0
 
 
-@pytest.mark.integration  # compiles _prepare per κ, ~30 s
 def test_friction_margin_shrinks_the_support_polygons_only_where_friction_holds_the_robot(results):
     """friction_margin κ: a call's support polygons (Π_with, Π_without) come from κ μ. With
     L1 on the wall (the wall call's stance), the wall foot's normal force must be met by
