@@ -30,6 +30,25 @@ of work, so unlike the wall clock it ends a plan at the same point on a busy or 
 machine) and ``TIMEOUT`` (``timeout_s`` on the caller's clock, read before and after each
 layer).
 
+The rule as a resumable machine. :func:`searching` is the rule itself, a generator that
+*yields* each layer it needs expanded (a list of nodes) and is resumed once the layer is
+expanded; :func:`search` is the thin driver that answers every request with one
+``expand(nodes)`` call. A driver holding many searches (one per plan) can instead gather
+every search's request of a round, expand them all in one posture call, and resume each
+search with its share (:func:`advance`). The rule is written as a generator rather than
+an explicit state object with a ``step`` method because it is a loop of moves around a
+loop of deepening around a loop of layers, with the request innermost: as a generator the
+code keeps that shape, its state (the path, the visited keys, the non-progress count, the
+depth being tried) stays in local variables, and the order of the checks reads top to
+bottom; a state object would have to flatten the three loops into a program counter and
+fields, a second rendering of the rule that could drift from the first.
+
+Time and budget stay the caller's: the machine calls ``clock()`` and ``out_of_budget()``
+itself, at the points given above (``clock()`` once when it starts, then before and after
+each layer), and since it runs only while a driver resumes it, the driver decides what
+those calls see — for pooled plans each search can get its own clock that counts only the
+rounds it took part in.
+
 This module imports nothing from vfi_jax: it sits in the lowest layers of the import graph.
 """
 
@@ -37,7 +56,7 @@ from __future__ import annotations
 
 import enum
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 
 # the node an RHCP branch is scored by: its horizon leaf (the paper's rule) or its best node
@@ -120,12 +139,19 @@ def _leaves(node: Node, depth: int, anywhere: bool = False):
     return out
 
 
-def _grow(node: Node, depth: int, horizon: int, visited: set, expand, stopped, late, trace: SearchTrace):
+# what the machine yields (the nodes of one layer, to be expanded) and what it may be sent back
+# (their children, one list per node in order; None where the driver set ``children`` itself)
+Request = list[Node]
+Reply = list[list[Node] | None] | None
+
+
+def _grow(node: Node, depth: int, horizon: int, visited: set, stopped, late,
+          trace: SearchTrace) -> Generator[Request, Reply, PlanStatus | None]:
     """Expand the tree below ``node`` layer by layer down to ``depth`` (cached subtrees
-    are reused). Layers beyond ``horizon`` (deepening) grow only below admissible first
-    steps (keys not in ``visited``): the others cannot be chosen. ``stopped()`` (asked
-    before each layer) and ``late()`` (after it) return the status that ends the search,
-    or None; so does this function."""
+    are reused), yielding each layer's nodes to be expanded. Layers beyond ``horizon``
+    (deepening) grow only below admissible first steps (keys not in ``visited``): the
+    others cannot be chosen. ``stopped()`` (asked before each layer) and ``late()`` (after
+    it) return the status that ends the search, or None; so does this generator."""
     for _ in range(depth):
         status = stopped()
         if status is not None:
@@ -136,7 +162,12 @@ def _grow(node: Node, depth: int, horizon: int, visited: set, expand, stopped, l
             todo = [n for c in node.children or [] if c.key not in visited for n, _ in _frontier(c, depth - 1)]
         if not todo:
             return None
-        expand(todo)
+        children = yield todo
+        if children is not None:
+            if len(children) != len(todo):
+                raise ValueError(f"search: {len(children)} lists of children sent for {len(todo)} nodes")
+            for n, c in zip(todo, children):
+                n.children = c
         trace.layers += 1
         trace.expansions += len(todo)
         if late():  # the expander may have stopped the layer at the deadline
@@ -156,9 +187,8 @@ def _score(branch, target: str, is_goal) -> tuple:
     return (1, 0, n.potential, first.potential)
 
 
-def search(
+def searching(
     root: Node,
-    expand: Callable[[list], None],
     is_goal: Callable[[Node], bool],
     horizon: int,
     progress_tol: float,
@@ -170,21 +200,29 @@ def search(
     deepening: int = 0,
     clock: Callable[[], float] = time.perf_counter,
     target: str = "horizon",
-) -> SearchTrace:
-    """RHCP with the backing-up rule of the module docstring.
+) -> Generator[Request, Reply, SearchTrace]:
+    """RHCP with the backing-up rule of the module docstring, as a machine to be driven.
 
-    ``expand(nodes)`` sets ``children`` (a list, possibly empty) on every node given —
-    all of one layer in one call. ``out_of_budget()``, asked before each layer like the
-    timeout, ends the search with ``CALL_LIMIT`` once it returns True. Where no branch to
-    the horizon makes progress, the search looks one layer deeper, up to ``deepening``
-    layers beyond ``horizon``, before it sidesteps or backs up. ``timeout_s`` is measured
-    on ``clock`` (s; the planner's excludes compile time). ``target`` (:data:`SEARCH_TARGETS`) picks
-    the node a branch is scored by: ``"horizon"``, its leaf (the paper's rule), or
-    ``"tree"``, its best node at any depth, a goal node first (the shallowest). Returns the
-    executed moves and the final status.
+    Returns a generator that yields each layer to expand — a :data:`Request`, the list of
+    nodes of one layer, all to be expanded together — and returns (``StopIteration.value``;
+    :func:`advance` unwraps it) the :class:`SearchTrace` once the search ends. Resume it
+    after each request with either None, once the driver has set ``children`` (a list,
+    possibly empty) on every node of the request, or the children themselves, one list per
+    node in the request's order (None for a node left unexpanded, as an expander stopped
+    at a deadline leaves it). The arguments are :func:`search`'s but ``expand``;
+    ``clock()`` is first read when the generator is first resumed, not when it is made.
+    Raises ``ValueError`` on an unknown ``target`` at once.
     """
     if target not in SEARCH_TARGETS:
         raise ValueError(f"target: expected one of {SEARCH_TARGETS}, got {target!r}")
+    return _rule(root, is_goal, horizon, progress_tol, max_backups, max_steps, timeout_s, on_move, out_of_budget,
+                 deepening, clock, target)
+
+
+def _rule(root, is_goal, horizon, progress_tol, max_backups, max_steps, timeout_s, on_move, out_of_budget,
+          deepening, clock, target) -> Generator[Request, Reply, SearchTrace]:
+    """The body of :func:`searching` (a generator of its own, so that :func:`searching`
+    checks its arguments when called, not when first resumed)."""
     t0 = clock()
 
     def late():
@@ -211,7 +249,7 @@ def search(
             return trace
         # grow down to the horizon; where it finds no progress, look up to ``deepening`` layers further
         for depth in range(horizon, horizon + deepening + 1):
-            status = _grow(node, depth, horizon, visited, expand, stopped, late, trace)
+            status = yield from _grow(node, depth, horizon, visited, stopped, late, trace)
             if status is not None:
                 trace.status = status
                 return trace
@@ -242,3 +280,50 @@ def search(
         else:
             visited.add(nxt.key)
             path.append(nxt)
+
+
+def advance(machine: Generator[Request, Reply, SearchTrace], reply: Reply = None) -> Request | SearchTrace:
+    """Resume a :func:`searching` machine with ``reply`` (None to start it, or after a
+    request whose nodes the driver expanded itself; else the children of the last
+    request's nodes): its next request, or its :class:`SearchTrace` once it has ended."""
+    try:
+        return machine.send(reply)
+    except StopIteration as done:
+        return done.value
+
+
+def search(
+    root: Node,
+    expand: Callable[[list], None],
+    is_goal: Callable[[Node], bool],
+    horizon: int,
+    progress_tol: float,
+    max_backups: int,
+    max_steps: int,
+    timeout_s: float = float("inf"),
+    on_move: Callable[[Node, Node, Move], None] | None = None,
+    out_of_budget: Callable[[], bool] | None = None,
+    deepening: int = 0,
+    clock: Callable[[], float] = time.perf_counter,
+    target: str = "horizon",
+) -> SearchTrace:
+    """RHCP with the backing-up rule of the module docstring: :func:`searching` driven
+    alone, each request answered by one ``expand`` call.
+
+    ``expand(nodes)`` sets ``children`` (a list, possibly empty) on every node given —
+    all of one layer in one call. ``out_of_budget()``, asked before each layer like the
+    timeout, ends the search with ``CALL_LIMIT`` once it returns True. Where no branch to
+    the horizon makes progress, the search looks one layer deeper, up to ``deepening``
+    layers beyond ``horizon``, before it sidesteps or backs up. ``timeout_s`` is measured
+    on ``clock`` (s; the planner's excludes compile time). ``target`` (:data:`SEARCH_TARGETS`) picks
+    the node a branch is scored by: ``"horizon"``, its leaf (the paper's rule), or
+    ``"tree"``, its best node at any depth, a goal node first (the shallowest). Returns the
+    executed moves and the final status.
+    """
+    machine = searching(root, is_goal, horizon, progress_tol, max_backups, max_steps, timeout_s, on_move,
+                        out_of_budget, deepening, clock, target)
+    out = advance(machine)
+    while not isinstance(out, SearchTrace):
+        expand(out)
+        out = advance(machine)
+    return out
