@@ -234,6 +234,33 @@ def _node(sc, q, stance, parent=None, step=None):
     )
 
 
+def layer_pairs(sc: scm.Scenario, nodes: list) -> list[tuple[int, int, int]]:
+    """The posture calls (node index, foot, surface) that expand ``nodes`` (one layer)."""
+    return [(i, f, s) for i, n in enumerate(nodes) for f, s in candidate_pairs(sc, n.data.stance["feet"])]
+
+
+def attach_children(sc: scm.Scenario, nodes: list, pairs: list, res) -> None:
+    """Set the children of ``nodes`` from the results ``res`` of their posture calls
+    ``pairs`` (:func:`layer_pairs`, :func:`expand_layer`; None: the deadline stopped the
+    layer, and the nodes stay unexpanded): a node per successful call, with the balance
+    term added over all the layer's children at once."""
+    if res is None:
+        for n in nodes:
+            n.children = None
+        return
+    for n in nodes:
+        n.children = []
+    for j, (i, f, s) in enumerate(pairs):
+        if not res.success[j]:
+            continue
+        L = int(res.length[j])
+        stance = {k: getattr(res.stance, k)[j] for k in ("feet", "normals", "in_contact", "surface")}
+        step = _Step(q=res.q[j], stance=stance, foot=f, surface=s,
+                     trajectory=res.trajectory[j, :L], stage=res.trajectory_stage[j, :L])
+        nodes[i].children.append(_node(sc, res.q[j], stance, nodes[i], step))
+    add_balance_term(sc, [c for n in nodes for c in n.children])
+
+
 def _posture_expander(sc: scm.Scenario, counters: _Counters, deadline: float = float("inf"),
                       clock: Callable[[], float] = time.perf_counter):
     """The search's ``expand`` for posture calls. Past ``deadline`` (a ``clock()`` value)
@@ -241,26 +268,14 @@ def _posture_expander(sc: scm.Scenario, counters: _Counters, deadline: float = f
     with ``TIMEOUT``."""
 
     def expand(nodes):
-        pairs = [(i, f, s) for i, n in enumerate(nodes) for f, s in candidate_pairs(sc, n.data.stance["feet"])]
-        for n in nodes:
-            n.children = []
+        pairs = layer_pairs(sc, nodes)
         if not pairs:
+            for n in nodes:
+                n.children = []
             return
         res = expand_layer(sc, np.stack([n.data.q for n in nodes]), [n.data.stance for n in nodes], pairs, counters,
                            deadline, clock)
-        if res is None:
-            for n in nodes:
-                n.children = None
-            return
-        for j, (i, f, s) in enumerate(pairs):
-            if not res.success[j]:
-                continue
-            L = int(res.length[j])
-            stance = {k: getattr(res.stance, k)[j] for k in ("feet", "normals", "in_contact", "surface")}
-            step = _Step(q=res.q[j], stance=stance, foot=f, surface=s,
-                         trajectory=res.trajectory[j, :L], stage=res.trajectory_stage[j, :L])
-            nodes[i].children.append(_node(sc, res.q[j], stance, nodes[i], step))
-        add_balance_term(sc, [c for n in nodes for c in n.children])
+        attach_children(sc, nodes, pairs, res)
     return expand
 
 
@@ -270,7 +285,8 @@ def goal_error(sc: scm.Scenario, q) -> tuple[float, float]:
     return float(np.linalg.norm(d[:2])), float(abs(d[2]))
 
 
-def _is_goal(sc: scm.Scenario):
+def goal_test(sc: scm.Scenario):
+    """The search's ``is_goal``: the node's torso within the goal tolerances, every foot in contact."""
     def goal(node):
         horizontal, vertical = goal_error(sc, node.data.q)
         high = sc.goal_height_tolerance
@@ -290,14 +306,39 @@ def plan(sc: scm.Scenario, seed: int = 0, horizon: int | None = None, progress=N
     if not isinstance(sc, scm.Scenario):
         raise TypeError(f"planner.plan: expected a loaded Scenario, got {type(sc).__name__} "
                         "(vfi_jax.plan also takes a built-in name or a YAML path)")
+    sc = settle(sc, horizon, overrides)
+    root, counters, on_move, budget, t0 = start(sc, seed, progress)
+    s = sc.search
+
+    def clock():  # planning time: the timeout does not count compiling the expand call
+        return time.perf_counter() - counters.compile_s
+
+    deadline = clock() + s.timeout_s
+    trace = search(root, _posture_expander(sc, counters, deadline, clock), goal_test(sc), s.horizon, s.progress_tol,
+                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget, s.deepening, clock, s.target)
+    wall = time.perf_counter() - t0
+    return assemble(sc, seed, root, trace, counters, wall)
+
+
+def settle(sc: scm.Scenario, horizon: int | None, overrides: dict) -> scm.Scenario:
+    """``sc`` with the ``horizon`` and ``SearchSettings`` ``overrides`` of :func:`plan`
+    applied and checked; deepening cut to ``MAX_HORIZON`` layers in all."""
     if horizon is not None:
-        overrides["horizon"] = horizon
+        overrides = {**overrides, "horizon": horizon}
     if overrides:
         sc = scm.with_search(sc, **overrides)
     if not 1 <= sc.search.horizon <= scm.MAX_HORIZON:
         raise ValueError(f"horizon: expected 1–{scm.MAX_HORIZON}, got {sc.search.horizon}")
     if sc.search.horizon + sc.search.deepening > scm.MAX_HORIZON:  # never deeper than MAX_HORIZON layers in all
         sc = scm.with_search(sc, deepening=scm.MAX_HORIZON - sc.search.horizon)
+    return sc
+
+
+def start(sc: scm.Scenario, seed: int, progress=None, info: dict | None = None):
+    """What the search of a plan from ``seed`` starts from: (the root node, the plan's
+    counters, ``on_move`` — which calls ``progress(info)`` after every step, ``info``
+    holding the given fields too —, the call budget or None, and t0, the
+    ``time.perf_counter()`` the plan's wall time and ``elapsed_s`` count from)."""
     q0 = scm.start_configuration(sc, seed)
     root = _node(sc, q0, _stance_np(scm.start_stance(sc, q0)))
     add_balance_term(sc, [root])
@@ -308,25 +349,16 @@ def plan(sc: scm.Scenario, seed: int = 0, horizon: int | None = None, progress=N
     def on_move(a, b, kind):
         moves_done.append((a, b, kind))
         if progress is not None:
-            progress({"step": len(moves_done), "move": kind.name, "potential": b.potential,
+            progress({**(info or {}), "step": len(moves_done), "move": kind.name, "potential": b.potential,
                       "root_potential": root.potential, "posture_calls": counters.posture_calls,
                       "elapsed_s": time.perf_counter() - t0})
 
-    s = sc.search
-    limit = s.max_posture_calls
+    limit = sc.search.max_posture_calls
     budget = None if limit is None else (lambda: counters.posture_calls >= limit)
-
-    def clock():  # planning time: the timeout does not count compiling the expand call
-        return time.perf_counter() - counters.compile_s
-
-    deadline = clock() + s.timeout_s
-    trace = search(root, _posture_expander(sc, counters, deadline, clock), _is_goal(sc), s.horizon, s.progress_tol,
-                   s.max_backups, s.max_steps, s.timeout_s, on_move, budget, s.deepening, clock, s.target)
-    wall = time.perf_counter() - t0
-    return _assemble(sc, seed, root, trace, counters, wall)
+    return root, counters, on_move, budget, t0
 
 
-def _assemble(sc, seed, root, trace, counters, wall) -> Plan:
+def assemble(sc, seed, root, trace, counters, wall) -> Plan:
     """The :class:`Plan` of a finished search: the executed steps' trajectories (a back-up
     retraces its node's own step backwards), witnesses, stances and the plan.json fields."""
     robot = sc.robot
