@@ -138,6 +138,7 @@ def test_saved_plan_round_trips(flat, tmp_path):
     assert back.meta["device"]["platform"] == jax.devices()[0].platform
 
 
+@pytest.mark.integration  # three one-layer plans, ~30 s
 def test_planner_plan_takes_a_loaded_scenario_and_vfi_jax_plan_also_a_name_or_a_path(flat):
     """Names and paths are resolved at the edge: ``planner.plan`` refuses them (TypeError),
     ``vfi_jax.plan`` loads them and plans the same as with the loaded scenario. One layer
@@ -188,10 +189,10 @@ def test_a_layer_stops_between_batches_at_the_deadline(flat):
     pairs = [(0, f, s) for f, s in pl.candidate_pairs(sc, stance["feet"])]
     B = sc.search.batch_size
     pairs = (pairs * (2 * B // len(pairs) + 1))[: 2 * B + 1]  # three batches
-    counters = pl._Counters()
+    counters = pl.Counters()
     assert pl.expand_layer(sc, q0[None], [stance], pairs, counters, deadline=0.0) is None
     assert counters.posture_calls == B
-    full = pl._Counters()
+    full = pl.Counters()
     res = pl.expand_layer(sc, q0[None], [stance], pairs, full)
     assert res.success.shape == (len(pairs),) and full.posture_calls == len(pairs)
     assert full.qp_solves == int(res.qp_solves.sum())

@@ -29,6 +29,7 @@ def _same(pooled, alone):
         np.testing.assert_array_equal(getattr(pooled, name), getattr(alone, name), err_msg=name)
 
 
+@pytest.mark.integration  # ~30 s; the pooled module's fast-tier share is the clock test below
 def test_pooled_plans_equal_the_plans_made_alone(flat_sc):
     # ~35 s compiling the expand call (shared with test_planner's) and ~30 s more, most of it
     # compiling plan assembly for new plan lengths (as for any plan), on 2 idle cores

@@ -170,13 +170,15 @@ def _compiled_expand(problem, batch, example):
 
 
 @dataclass
-class _Counters:
+class Counters:
+    """A plan's work (mutable, filled as it plans): posture calls, QP solves, compile time (s)."""
+
     posture_calls: int = 0
     qp_solves: int = 0
     compile_s: float = 0.0
 
 
-def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: _Counters | None = None,
+def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: Counters | None = None,
                  deadline: float = float("inf"), clock: Callable[[], float] = time.perf_counter):
     """Solve posture calls (parent, foot, surface) of one layer in fixed-size batches.
 
@@ -261,7 +263,7 @@ def attach_children(sc: scm.Scenario, nodes: list, pairs: list, res) -> None:
     add_balance_term(sc, [c for n in nodes for c in n.children])
 
 
-def _posture_expander(sc: scm.Scenario, counters: _Counters, deadline: float = float("inf"),
+def _posture_expander(sc: scm.Scenario, counters: Counters, deadline: float = float("inf"),
                       clock: Callable[[], float] = time.perf_counter):
     """The search's ``expand`` for posture calls. Past ``deadline`` (a ``clock()`` value)
     a layer stops between batches and its nodes stay unexpanded; the search then ends
@@ -342,7 +344,7 @@ def start(sc: scm.Scenario, seed: int, progress=None, info: dict | None = None):
     q0 = scm.start_configuration(sc, seed)
     root = _node(sc, q0, _stance_np(scm.start_stance(sc, q0)))
     add_balance_term(sc, [root])
-    counters = _Counters()
+    counters = Counters()
     t0 = time.perf_counter()
     moves_done = []
 

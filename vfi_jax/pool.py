@@ -102,7 +102,7 @@ def _round(sc: scm.Scenario, requests: list, counters: list) -> float:
         spans.append((len(pairs), len(pairs) + len(own)))
         pairs += [(i + len(nodes), f, surf) for i, f, surf in own]
         nodes += request
-    res, spent = None, planner._Counters()
+    res, spent = None, planner.Counters()
     if pairs:
         res = planner.expand_layer(sc, np.stack([n.data.q for n in nodes]), [n.data.stance for n in nodes], pairs,
                                    spent)
