@@ -12,8 +12,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1] / "vfi_jax"
 
 # Lowest first. A name covers the module and, if it is a package, everything under it unless a
@@ -101,24 +99,37 @@ def test_apart():
     assert not crossing, "\n".join(crossing)
 
 
-def test_no_import_circle():
+def _circle(graph: dict[str, set[str]]) -> list[str] | None:
+    """The first import circle of ``graph`` (module -> imported modules) as a path, or None."""
     state: dict[str, int] = {}  # 1 on the stack, 2 done
     stack: list[str] = []
 
     def visit(n):
         state[n] = 1
         stack.append(n)
-        for m in sorted(GRAPH.get(n, ())):
+        for m in sorted(graph.get(n, ())):
             if state.get(m) == 1:
-                pytest.fail("import circle: " + " -> ".join(stack[stack.index(m):] + [m]))
-            if m not in state:
-                visit(m)
+                return stack[stack.index(m):] + [m]
+            if m not in state and (found := visit(m)):
+                return found
         stack.pop()
         state[n] = 2
+        return None
 
-    for n in sorted(GRAPH):
-        if n not in state:
-            visit(n)
+    for n in sorted(graph):
+        if n not in state and (found := visit(n)):
+            return found
+    return None
+
+
+def test_no_import_circle():
+    circle = _circle(GRAPH)
+    assert circle is None, "import circle: " + " -> ".join(circle or [])
+
+
+def test_the_circle_check_finds_a_circle():
+    assert _circle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
+    assert _circle({"a": {"b"}, "b": set(), "c": {"a", "b"}}) is None
 
 
 def test_the_check_sees_an_upward_import(tmp_path):

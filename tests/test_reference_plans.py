@@ -9,6 +9,7 @@ components, rad). A change that is meant to alter plans regenerates them and say
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -23,28 +24,40 @@ COUNTS = ("status", "n_steps", "n_stance_changes", "n_backups", "n_sidesteps", "
           "n_layers")
 
 
-def _check(plan, scenario):
+def _differences(plan, scenario) -> list[str]:
+    """What differs between ``plan`` and the stored reference of ``scenario`` (empty: nothing)."""
     ref_meta = json.loads((GOLDEN / f"{scenario}_s0_h1.json").read_text())
     with np.load(GOLDEN / f"{scenario}_s0_h1.npz") as z:
         ref = {k: z[k] for k in z.files}
-    assert (plan.meta["seed"], plan.meta["horizon"]) == (ref_meta["seed"], ref_meta["horizon"])
+    out = [f"meta {k}: {plan.meta[k]!r} != {ref_meta[k]!r}" for k in ("seed", "horizon", *COUNTS)
+           if plan.meta[k] != ref_meta[k]]
+    if set(ref) != set(vfi_jax.Plan.ARRAYS):
+        out.append(f"arrays: {sorted(set(ref) ^ set(vfi_jax.Plan.ARRAYS))}")
+    for name in sorted(set(ref) & set(vfi_jax.Plan.ARRAYS)):
+        got, want = np.asarray(getattr(plan, name)), ref[name]
+        if got.shape != want.shape:
+            out.append(f"{name}: shape {got.shape} != {want.shape}")
+        elif name in EXACT and not np.array_equal(got, want):
+            out.append(f"{name}: {int(np.sum(got != want))} entries differ")
+        elif name not in EXACT and not np.allclose(got, want, rtol=0, atol=1e-9):
+            out.append(f"{name}: max |Δ| {np.max(np.abs(got - want)):.3g} > 1e-9")
+    return out
 
-    assert {k: plan.meta[k] for k in COUNTS} == {k: ref_meta[k] for k in COUNTS}
-    assert set(ref) == set(vfi_jax.Plan.ARRAYS)
-    for name in vfi_jax.Plan.ARRAYS:
-        got = getattr(plan, name)
-        assert got.shape == ref[name].shape, name
-        if name in EXACT:
-            np.testing.assert_array_equal(got, ref[name], err_msg=name)
-        else:
-            np.testing.assert_allclose(got, ref[name], rtol=0, atol=1e-9, err_msg=name)
+
+def test_the_comparison_sees_a_changed_plan(flat):
+    """A foot moved by 1e-6 m and a different status are both reported (so the tests below can fail)."""
+    plan = flat[1]
+    moved = dataclasses.replace(plan, stance_points=plan.stance_points + 1e-6,
+                                meta=dict(plan.meta, status="TIMEOUT"))
+    found = _differences(moved, "flat_ground")
+    assert any(d.startswith("stance_points") for d in found) and any(d.startswith("meta status") for d in found)
 
 
 def test_flat_ground_equals_reference(flat):
     """flat_ground seed 0 at its default horizon 1: the plan the shared ``flat`` fixture makes."""
-    _check(flat[1], "flat_ground")
+    assert _differences(flat[1], "flat_ground") == []
 
 
 @pytest.mark.integration
 def test_stepping_stones_equals_reference():
-    _check(vfi_jax.plan("stepping_stones", seed=0, horizon=1), "stepping_stones")
+    assert _differences(vfi_jax.plan("stepping_stones", seed=0, horizon=1), "stepping_stones") == []

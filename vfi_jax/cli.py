@@ -169,7 +169,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from vfi_jax.scenario import MAX_HORIZON
+    from vfi_jax.search import MAX_HORIZON  # imports nothing heavy: --help stays fast
 
     parser = argparse.ArgumentParser(
         prog="vfi-jax", description="Multi-contact posture generation with vector-field inequalities."

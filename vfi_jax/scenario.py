@@ -10,8 +10,8 @@ start (:func:`start_configuration`). Every start foot must rest on a contact sur
 (within ``contact_height`` of its plane, inside its boundary), else :func:`start_stance`
 raises a ``ConfigError`` (the loader checks the mean start).
 
-``MAX_HORIZON`` is the deepest RHCP search (horizon plus deepening layers): the one place
-the bound is written.
+``MAX_HORIZON`` (from :mod:`vfi_jax.search`, where it is written once) is the deepest RHCP search
+(horizon plus deepening layers).
 """
 
 from __future__ import annotations
@@ -27,8 +27,7 @@ from vfi_jax import guide as gm
 from vfi_jax import posture as pm
 from vfi_jax.config import ConfigError
 from vfi_jax.robot import Robot, forward_kinematics, home_configuration
-
-MAX_HORIZON = 4  # the deepest search: horizon k ∈ 1 … MAX_HORIZON, horizon + deepening ≤ MAX_HORIZON
+from vfi_jax.search import MAX_HORIZON  # noqa: F401  (scenario.MAX_HORIZON: the bound of SearchSettings.horizon)
 
 
 @dataclass(frozen=True)

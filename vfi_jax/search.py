@@ -62,6 +62,9 @@ from dataclasses import dataclass, field
 # the node an RHCP branch is scored by: its horizon leaf (the paper's rule) or its best node
 # at any depth, goal nodes first (``search(target=...)``; ``search.target`` of a scenario)
 SEARCH_TARGETS = ("horizon", "tree")
+# the deepest search: horizon k ∈ 1 … MAX_HORIZON, horizon + deepening ≤ MAX_HORIZON layers (the one place
+# the bound is written: the planner, the scenario loader and the CLI read it)
+MAX_HORIZON = 4
 
 
 class PlanStatus(enum.IntEnum):
