@@ -1,4 +1,5 @@
-"""Plan every scenario for several seeds and horizons; print a table and write JSON.
+"""Plan every scenario for several seeds and horizons, all plans searched together in one
+pool (vfi_jax.pool); print a table and write JSON.
 
     python scripts/plan_all.py                                  # all scenarios, seeds 0-4, horizon 1
     python scripts/plan_all.py --scenarios flat_ground --horizons 1 2 3 --seeds 0 1 2
@@ -6,6 +7,7 @@
     python scripts/plan_all.py --jsonl out/exp.jsonl --label h1  # one line per plan, as it finishes
     python scripts/plan_all.py --scenarios chimney_walking --timeout 1e9 --max-calls 700  # a load-independent budget
 
+Rows are printed as plans end, so their order is that of the pool, not of the arguments.
 Each row: scenario, seed, horizon, status, executed steps, stance changes (lift + place
 = 2), planning time (compile time excluded and listed separately: one compile per
 scenario and batch size, shared by its plans), posture calls and QP solves, and the two
@@ -27,9 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from vfi_jax import machine as vm
-from vfi_jax import planner, qp
+from vfi_jax import pool, qp
+from vfi_jax.api import jobs
 from vfi_jax.config.scenario import builtin_scenarios, load_scenario
-from vfi_jax.plan import save_plan
+from vfi_jax.plan import Plan, save_plan
+from vfi_jax.runs import RunWriter, plan_name, record
 from vfi_jax.scenario import with_params
 from vfi_jax.search import SEARCH_TARGETS
 
@@ -41,11 +45,13 @@ def _summary(rows):
     table = []
     for (name, k), rs in out.items():
         ok = [r for r in rs if r["reached_goal"]]
+        ran = [r for r in rs if r["status"] != "ERROR"]
         table.append({
             "scenario": name, "horizon": k, "plans": len(rs), "reached_goal": len(ok),
             "stance_changes_mean": float(np.mean([r["n_stance_changes"] for r in ok])) if ok else None,
-            "planning_time_s_mean": float(np.mean([r["planning_time_s"] - r["compile_time_s"] for r in rs])),
-            "posture_calls_mean": float(np.mean([r["n_posture_calls"] for r in rs])),
+            "planning_time_s_mean": float(np.mean([r["planning_time_s"] - r["compile_time_s"] for r in ran]))
+            if ran else None,
+            "posture_calls_mean": float(np.mean([r["n_posture_calls"] for r in ran])) if ran else None,
             "statuses": sorted({r["status"] for r in rs}),
         })
     return table
@@ -77,48 +83,34 @@ def main():
     ap.add_argument("--jsonl", default=None, help="append one JSON line per finished plan to this file")
     ap.add_argument("--label", default="", help="label of this experiment arm, stored in each JSONL line")
     a = ap.parse_args()
+    ap.add_argument("--slots", type=int, default=pool.SLOTS, help="plans searched at once (vfi_jax.pool)")
+    ap.add_argument("--max-batch", type=int, default=pool.MAX_BATCH, help="largest batch of posture calls")
+    a = ap.parse_args()
     names = a.scenarios or builtin_scenarios()
+    overrides = {key: value for key, value in (("timeout_s", a.timeout), ("batch_size", a.batch_size),
+                                               ("max_posture_calls", a.max_calls), ("deepening", a.deepening),
+                                               ("target", a.target), ("balance_weight", a.balance_weight))
+                 if value is not None}
+    scenarios = [load_scenario(n) for n in names]
+    if a.qp_backend is not None:
+        scenarios = [with_params(sc, qp_backend=a.qp_backend) for sc in scenarios]
+    todo = jobs(scenarios, a.seeds, a.horizons, **overrides)
+    writer = RunWriter(a.jsonl, a.plans_dir, a.label) if a.jsonl else None
     rows = []
-    machine, versions = vm.device(), vm.versions()
-    if a.jsonl:
-        Path(a.jsonl).parent.mkdir(parents=True, exist_ok=True)
     print(f"{'scenario':18s} {'k':>2s} {'seed':>4s} {'status':13s} {'steps':>5s} {'changes':>7s} "
           f"{'plan s':>7s} {'compile s':>9s} {'calls':>6s} {'QPs':>8s}")
-    for name in names:
-        sc = load_scenario(name)
-        if a.qp_backend is not None:
-            sc = with_params(sc, qp_backend=a.qp_backend)
-        for k in a.horizons:
-            for seed in a.seeds:
-                extra = {} if a.timeout is None else {"timeout_s": a.timeout}
-                if a.batch_size is not None:
-                    extra["batch_size"] = a.batch_size
-                if a.max_calls is not None:
-                    extra["max_posture_calls"] = a.max_calls
-                if a.deepening is not None:
-                    extra["deepening"] = a.deepening
-                if a.target is not None:
-                    extra["target"] = a.target
-                if a.balance_weight is not None:
-                    extra["balance_weight"] = a.balance_weight
-                p = planner.plan(sc, seed=seed, horizon=k, **extra)
-                m = p.meta
-                row = {key: m[key] for key in ("scenario", "seed", "horizon", "status", "reached_goal", "n_steps",
-                                              "deepening", "target", "balance_weight", "n_stance_changes",
-                                              "n_backups", "n_sidesteps", "planning_time_s",
-                                              "compile_time_s", "n_posture_calls", "n_qp_solves", "final_goal_error")}
-                row.update({key: m["search"][key] for key in ("timeout_s", "max_posture_calls")})
-                row["qp_backend"] = sc.params.qp_backend
-                rows.append(row)
-                if a.jsonl:
-                    with open(a.jsonl, "a") as f:
-                        f.write(json.dumps({"label": a.label, **row, "machine": machine, "versions": versions,
-                                            "dtype": "float64"}) + "\n")
-                print(f"{sc.name:18s} {k:2d} {seed:4d} {m['status']:13s} {m['n_steps']:5d} {m['n_stance_changes']:7d} "
-                      f"{m['planning_time_s'] - m['compile_time_s']:7.1f} {m['compile_time_s']:9.1f} "
-                      f"{m['n_posture_calls']:6d} {m['n_qp_solves']:8d}", flush=True)
-                if a.plans_dir:
-                    save_plan(p, Path(a.plans_dir) / f"{sc.name}-h{k}-s{seed}")  # a YAML path: its scenario name
+    for _, p in pool.pooled(todo, slots=a.slots, max_batch=a.max_batch):  # each plan as it ends
+        row = writer.write(p) if writer else record(p, a.label)
+        if not writer and a.plans_dir and isinstance(p, Plan):
+            save_plan(p, Path(a.plans_dir) / plan_name(p.meta))
+        rows.append(row)
+        if row["status"] == "ERROR":
+            print(f"{row['scenario']:18s} {row['horizon']:2d} {row['seed']:4d} ERROR  {row['error']}", flush=True)
+            continue
+        print(f"{row['scenario']:18s} {row['horizon']:2d} {row['seed']:4d} {row['status']:13s} {row['n_steps']:5d} "
+              f"{row['n_stance_changes']:7d} {row['planning_time_s'] - row['compile_time_s']:7.1f} "
+              f"{row['compile_time_s']:9.1f} {row['n_posture_calls']:6d} {row['n_qp_solves']:8d}", flush=True)
+    machine, versions = vm.device(), vm.versions()
     result = {
         "machine": machine, "versions": versions,
         "dtype": "float64", "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
@@ -129,7 +121,7 @@ def main():
     print(f"\nwrote {a.out}")
     for s in result["summary"]:
         print(f"{s['scenario']:18s} k={s['horizon']}: {s['reached_goal']}/{s['plans']} reached goal, "
-              f"stance changes {s['stance_changes_mean']}, plan time {s['planning_time_s_mean']:.1f} s")
+              f"stance changes {s['stance_changes_mean']}, plan time {s['planning_time_s_mean']} s")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ import sys
 
 import vfi_jax
 
-API = ["plan", "Plan", "PlanStatus", "save_plan", "load_plan", "Scenario", "load_scenario", "builtin_scenarios",
+API = ["plan", "plan_many", "Plan", "PlanError", "PlanStatus",
+       "save_plan", "load_plan", "Scenario", "load_scenario", "builtin_scenarios",
        "Robot", "load_robot", "load_posture_params", "forward_kinematics", "home_configuration",
        "generate_posture", "expand", "solve_qp", "solve_posture_qp", "ConfigError"]
 

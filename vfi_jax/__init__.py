@@ -1,12 +1,13 @@
 """vfi_jax — multi-contact posture generation with vector-field inequalities, in JAX.
 
-The public API is ``__all__``: planning (``plan``, ``Plan``, ``PlanStatus``, ``save_plan``,
-``load_plan``), scenarios (``Scenario``, ``load_scenario``, ``builtin_scenarios``), the robot
-(``Robot``, ``load_robot``, ``forward_kinematics``, ``home_configuration``), the posture
-generator (``load_posture_params``, ``generate_posture``, ``expand``), the QP solver
-(``solve_qp``, ``solve_posture_qp``) and ``ConfigError``. Each name is imported from its
-module on first use (``_LAZY``), so ``import vfi_jax`` stays light; every module stays
-importable by its own path (``from vfi_jax.config.robot import load_robot``).
+The public API is ``__all__``: planning (``plan``, ``plan_many``, ``PlanError``, ``Plan``,
+``PlanStatus``, ``save_plan``, ``load_plan``), scenarios (``Scenario``, ``load_scenario``,
+``builtin_scenarios``), the robot (``Robot``, ``load_robot``, ``forward_kinematics``,
+``home_configuration``), the posture generator (``load_posture_params``,
+``generate_posture``, ``expand``), the QP solver (``solve_qp``, ``solve_posture_qp``) and
+``ConfigError``. Each name is imported from its module on first use (``_LAZY``), so ``import
+vfi_jax`` stays light; every module stays importable by its own path (``from
+vfi_jax.config.robot import load_robot``).
 
 ``vfi_jax.plan`` is the planning function (``vfi_jax/api.py``); the module of the Plan schema,
 ``vfi_jax/plan.py``, is reached with ``from vfi_jax.plan import Plan, save_plan, load_plan``.
@@ -35,6 +36,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ConfigError",
     "Plan",
+    "PlanError",
     "PlanStatus",
     "Robot",
     "Scenario",
@@ -48,13 +50,14 @@ __all__ = [
     "load_robot",
     "load_scenario",
     "plan",
+    "plan_many",
     "save_plan",
     "solve_posture_qp",
     "solve_qp",
 ]
 
 _LAZY = {  # public name → the module that defines it
-    "plan": "vfi_jax.api",
+    "plan": "vfi_jax.api", "plan_many": "vfi_jax.api", "PlanError": "vfi_jax.pool",
     "Plan": "vfi_jax.plan", "save_plan": "vfi_jax.plan", "load_plan": "vfi_jax.plan",
     "PlanStatus": "vfi_jax.search",
     "Scenario": "vfi_jax.scenario",
@@ -88,12 +91,13 @@ def __dir__():
 
 
 if TYPE_CHECKING:  # the names for static analysis; at run time they come from __getattr__
-    from vfi_jax.api import plan
+    from vfi_jax.api import plan, plan_many
     from vfi_jax.config import ConfigError
     from vfi_jax.config.planner import load_posture_params
     from vfi_jax.config.robot import load_robot
     from vfi_jax.config.scenario import builtin_scenarios, load_scenario
     from vfi_jax.plan import Plan, load_plan, save_plan
+    from vfi_jax.pool import PlanError
     from vfi_jax.posture import expand, generate_posture
     from vfi_jax.qp import solve_posture_qp, solve_qp
     from vfi_jax.robot import Robot, forward_kinematics, home_configuration

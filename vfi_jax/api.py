@@ -1,13 +1,14 @@
-"""The edge of the library: what ``vfi_jax.plan`` is. Names and paths become a loaded
-:class:`~vfi_jax.scenario.Scenario` here, so the planner itself (:func:`vfi_jax.planner.plan`)
-works on loaded scenarios only."""
+"""The edge of the library: what ``vfi_jax.plan`` and ``vfi_jax.plan_many`` are. Names and
+paths become a loaded :class:`~vfi_jax.scenario.Scenario` here, so the planner and the pool
+(:func:`vfi_jax.planner.plan`, :mod:`vfi_jax.pool`) work on loaded scenarios only."""
 
 from __future__ import annotations
 
-from vfi_jax import planner
+from vfi_jax import planner, pool
 from vfi_jax.config.scenario import DEFAULT_SCENARIO, load_scenario
 from vfi_jax.plan import Plan
-from vfi_jax.scenario import Scenario
+from vfi_jax.pool import Job, PlanError
+from vfi_jax.scenario import Scenario, pad_to_common
 
 
 def plan(scenario=DEFAULT_SCENARIO, seed: int = 0, horizon: int | None = None, progress=None, **overrides) -> Plan:
@@ -19,3 +20,38 @@ def plan(scenario=DEFAULT_SCENARIO, seed: int = 0, horizon: int | None = None, p
     failure to plan). A name or path that does not load raises ``ConfigError`` or ``OSError``."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     return planner.plan(sc, seed=seed, horizon=horizon, progress=progress, **overrides)
+
+
+def jobs(scenarios=DEFAULT_SCENARIO, seeds=(0,), horizons=None, pad: bool = False, **overrides) -> list[Job]:
+    """The :class:`~vfi_jax.pool.Job` s of an experiment: every scenario (a loaded
+    :class:`Scenario`, a built-in name or a YAML path, or a list of them) × every horizon
+    (an int, a list, or None for each scenario's own) × every seed, in that order, with the
+    ``SearchSettings`` ``overrides``; with ``pad``, the scenarios padded to common shapes
+    (:func:`vfi_jax.scenario.pad_to_common`: fewer compiles, larger QPs). Raises as
+    :func:`plan` does on a bad scenario, horizon or setting."""
+    if isinstance(scenarios, (str, Scenario)) or hasattr(scenarios, "__fspath__"):
+        scenarios = [scenarios]
+    horizons = [horizons] if horizons is None or isinstance(horizons, int) else list(horizons)
+    seeds = list(seeds)
+    loaded = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
+    out = []
+    for sc in pad_to_common(loaded) if pad else loaded:
+        for k in horizons:
+            settled = planner.settle(sc, k, overrides)
+            out += [Job(settled, int(seed)) for seed in seeds]
+    return out
+
+
+def plan_many(scenarios=DEFAULT_SCENARIO, seeds=(0,), horizons=None, progress=None, slots: int = pool.SLOTS,
+              max_batch: int = pool.MAX_BATCH, **overrides) -> list[Plan | PlanError]:
+    """Plan every scenario × horizon × seed of :func:`jobs`, all searches together in one
+    pool (:mod:`vfi_jax.pool`: at most ``slots`` at once, posture calls in batches of up to
+    ``max_batch``). Returns the plans in the order of :func:`jobs`: each a
+    :class:`~vfi_jax.plan.Plan`, the plan :func:`plan` makes alone, or a
+    :class:`~vfi_jax.pool.PlanError` where planning raised (the others go on).
+    ``progress(info)`` is called after every executed step of any plan (``info["seed"]``
+    and ``info["scenario"]`` name it). To write each plan as it ends, drive
+    :func:`vfi_jax.pool.pooled` with a :class:`vfi_jax.runs.RunWriter` (as ``vfi-jax plan
+    --seeds`` does)."""
+    return pool.plan_many(jobs(scenarios, seeds, horizons, **overrides), progress=progress, slots=slots,
+                          max_batch=max_batch)

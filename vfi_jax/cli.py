@@ -144,16 +144,18 @@ class _Progress:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
+    if len(args.scenario) > 1 or args.seeds is not None:
+        return _plan_pooled(args)
     from vfi_jax.config.scenario import load_scenario
     from vfi_jax.plan import save_plan
     from vfi_jax.planner import plan
     from vfi_jax.plot import plot_plan
 
-    sc = load_scenario(args.scenario)
+    sc = load_scenario(args.scenario[0])
     out = Path(args.out)
     progress = _Progress(not args.quiet)
     try:
-        result = plan(sc, seed=args.seed, horizon=args.horizon, progress=progress)
+        result = plan(sc, seed=args.seed, horizon=args.horizon, progress=progress, **_budgets(args))
     finally:
         progress.close()
     files = {} if args.no_figure else {"plan.png": lambda p: plot_plan(result, sc, p)}
@@ -166,6 +168,104 @@ def _cmd_plan(args: argparse.Namespace) -> int:
           f"posture calls {m['n_posture_calls']}, QP solves {m['n_qp_solves']}")
     print(f"  wrote {out / 'plan.npz'}, {out / 'plan.json'}" + ("" if args.no_figure else f", {out / 'plan.png'}"))
     return 0 if result.reached_goal else EXIT_PLAN_FAILED
+
+
+def _budgets(args: argparse.Namespace) -> dict:
+    """The ``SearchSettings`` overrides of ``--max-calls`` and ``--timeout``."""
+    return {k: v for k, v in (("max_posture_calls", args.max_calls), ("timeout_s", args.timeout)) if v is not None}
+
+
+def seed_list(text: str) -> list[int]:
+    """The seeds of ``--seeds``: comma-separated numbers and inclusive ranges, e.g.
+    ``0-129`` or ``0,3,10-19``. Raises ``argparse.ArgumentTypeError`` on anything else."""
+    out: list[int] = []
+    for part in text.split(","):
+        a, dash, b = part.strip().partition("-")
+        if not a.isdigit() or (dash and not b.isdigit()) or (dash and int(b) < int(a)):
+            raise argparse.ArgumentTypeError(f"expected seeds like 0-129 or 0,3,10-19, got {text!r}")
+        out += list(range(int(a), int(b) + 1)) if dash else [int(a)]
+    if len(set(out)) != len(out):
+        raise argparse.ArgumentTypeError(f"seeds repeat in {text!r}")
+    return out
+
+
+def draws(text: str) -> list[int]:
+    """The seeds of ``--draws N``: 0 to N − 1. Raises ``argparse.ArgumentTypeError`` unless N ≥ 1."""
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a number of start draws ≥ 1, got {text!r}")
+    return list(range(int(text)))
+
+
+class _PoolProgress:
+    """A progress bar on stderr for a pool: plans done of all, active and queued plans,
+    posture calls per second (compiling excluded) and plans that raised."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.bar: Any = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc="plans", unit="plan", file=sys.stderr)
+        self.calls, self.seconds, self.errors = 0, 0.0, 0
+
+    def __call__(self, info) -> None:
+        self.calls += info.calls
+        self.seconds += info.seconds - info.compile_s
+        if self.bar is not None:
+            self.bar.n = info.done
+            rate = self.calls / self.seconds if self.seconds > 0 else 0.0
+            self.bar.set_postfix_str(f"active {info.active} queued {info.queued} {rate:.0f} calls/s "
+                                     f"errors {self.errors}")
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _plan_pooled(args: argparse.Namespace) -> int:
+    """``vfi-jax plan`` of several scenarios or seeds: one pool (vfi_jax.pool), each plan
+    written as it ends (vfi_jax.runs): ``<out>/plans.jsonl`` and ``<out>/<scenario>-h<k>-s<seed>/``."""
+    import time
+
+    from vfi_jax.api import jobs
+    from vfi_jax.pool import pooled
+    from vfi_jax.runs import RunWriter, done
+
+    out = Path(args.out)
+    jsonl = out / "plans.jsonl"
+    if jsonl.exists() and not args.resume:
+        raise OSError(f"{jsonl} exists: pass --resume to go on with its run, or choose another --out")
+    todo = jobs(args.scenario, args.seeds if args.seeds is not None else [args.seed], args.horizon, **_budgets(args))
+    have = done(jsonl) if args.resume else set()
+    todo = [j for j in todo if (j.scenario.name, j.scenario.search.horizon, j.seed, args.label) not in have]
+    extra = None
+    if args.figures:
+        from vfi_jax.plot import plot_plan
+
+        scenarios = {j.scenario.name: j.scenario for j in todo}
+        extra = lambda p: {"plan.png": lambda path: plot_plan(p, scenarios[p.meta["scenario"]], path)}  # noqa: E731
+    writer = RunWriter(jsonl, out, args.label, extra)
+    bar = _PoolProgress(len(todo), not args.quiet)
+    rows, t = [], time.perf_counter()
+    try:
+        for _, result in pooled(todo, slots=args.slots, max_batch=args.max_batch, on_round=bar):
+            rows.append(writer.write(result))
+            bar.errors += rows[-1]["status"] == "ERROR"
+    finally:
+        bar.close()
+    took = time.perf_counter() - t
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["horizon"]), []).append(r)
+    for (name, k), rs in groups.items():
+        ok = [r for r in rs if r["reached_goal"]]
+        err = sum(r["status"] == "ERROR" for r in rs)
+        changes = f"{sum(r['n_stance_changes'] for r in ok) / len(ok):.1f}" if ok else "-"
+        print(f"{name} (horizon {k}): {len(ok)}/{len(rs)} reached the goal, mean stance changes {changes}"
+              + (f", {err} raised (see {jsonl})" if err else ""))
+    calls = sum(r.get("n_posture_calls", 0) for r in rows)
+    print(f"  {len(rows)} plans in {took:.0f} s ({len(have)} done before), {calls} posture calls; wrote {jsonl}")
+    return EXIT_PLAN_FAILED if any(r["status"] == "ERROR" for r in rows) else 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -181,14 +281,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="corin.xml", help="output MJCF path")
     p.set_defaults(func=_cmd_export_mjcf)
 
-    p = sub.add_parser("plan", help="plan a scenario with RHCP; writes plan.npz, plan.json, plan.png")
-    p.add_argument("scenario", nargs="?", default="flat_ground",
-                   help="built-in scenario name (see `vfi-jax scenarios`) or a scenario YAML (default: flat_ground)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the start-pose draw (default 0)")
+    p = sub.add_parser("plan", help="plan scenarios with RHCP: one plan (plan.npz, plan.json, plan.png) or many "
+                       "searched together (--seeds / --draws: plans.jsonl and a directory per plan)")
+    p.add_argument("scenario", nargs="*", default=["flat_ground"],
+                   help="built-in scenario names (see `vfi-jax scenarios`) or scenario YAMLs (default: flat_ground)")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=int, default=0, help="seed of the start-pose draw (default 0)")
+    seeds.add_argument("--seeds", type=seed_list, default=None, metavar="SPEC",
+                       help="many start draws searched together, e.g. 0-129 or 0,3,10-19")
+    seeds.add_argument("--draws", type=draws, dest="seeds", metavar="N",
+                       help="start draws 0 to N-1 searched together (--seeds 0-(N-1))")
     p.add_argument("--horizon", type=int, choices=range(1, MAX_HORIZON + 1), default=None, metavar="K",
                    help=f"RHCP horizon 1-{MAX_HORIZON} (default: the scenario's)")
+    p.add_argument("--max-calls", type=int, default=None, metavar="N",
+                   help="posture-call budget of each plan, search.max_posture_calls (default: the scenario's)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="wall-clock limit of each plan (s), search.timeout_s (default: the scenario's)")
     p.add_argument("--out", default="out", help="output directory (default: out)")
-    p.add_argument("--no-figure", action="store_true", help="skip plan.png")
+    p.add_argument("--no-figure", action="store_true", help="skip plan.png (one plan)")
+    p.add_argument("--figures", action="store_true", help="draw plan.png of every plan (many plans)")
+    p.add_argument("--resume", action="store_true",
+                   help="go on with the run in --out: skip the plans its plans.jsonl holds (many plans)")
+    p.add_argument("--label", default="", help="label of the run, in each plans.jsonl line (many plans)")
+    p.add_argument("--slots", type=int, default=256, help="plans searched at once (many plans; default 256)")
+    p.add_argument("--max-batch", type=int, default=1024,
+                   help="largest batch of posture calls, 8·2^k (many plans; default 1024)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_plan)
 

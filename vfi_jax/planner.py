@@ -94,6 +94,24 @@ def _coms(robot, q):
     return jax.vmap(lambda x: forward_kinematics(robot, x).com)(q)
 
 
+@jax.jit
+def _feet_and_coms(robot, q):
+    """Foot centres (B, 6, 3) and CoM (B, 3) of configurations q (B, 25)."""
+    kin = jax.vmap(lambda x: forward_kinematics(robot, x))(q)
+    return kin.feet, kin.com
+
+
+def trajectory_kinematics(robot, q) -> tuple[np.ndarray, np.ndarray]:
+    """Foot centres (T, 6, 3) and CoM (T, 3) (m) along a trajectory q (T, 25), computed in
+    blocks of 512 samples (the last padded) so that plans of every length share one compile."""
+    q = np.asarray(q)
+    n, block = len(q), 512
+    padded = np.concatenate([q, np.repeat(q[-1:], -n % block, axis=0)])
+    parts = [_feet_and_coms(robot, jnp.asarray(padded[k:k + block])) for k in range(0, len(padded), block)]
+    return (np.concatenate([np.asarray(f) for f, _ in parts])[:n],
+            np.concatenate([np.asarray(c) for _, c in parts])[:n])
+
+
 _INFEASIBLE = 0.1  # m: the balance term's distance where the other feet cannot hold the robot at all
 
 
@@ -169,6 +187,18 @@ def _compiled_expand(problem, batch, example):
     return fn, time.perf_counter() - t
 
 
+def compile_expand(sc: scm.Scenario, batch: int) -> float:
+    """Compile (and cache, as :func:`expand_layer` does) the expand call of ``sc``'s problem
+    for batches of ``batch`` calls, ahead of planning. Returns the compile time (s; 0 if it
+    was compiled already). Safe to call from several threads: the compiles run in parallel
+    where the backend releases Python's lock while compiling, as XLA's does."""
+    q = scm.start_configuration(sc, None)
+    st = _stance_np(scm.start_stance(sc, q))
+    args = (jnp.asarray(np.repeat(q[None], batch, 0)), _stack_stances([st] * batch), jnp.zeros(batch, jnp.int32),
+            jnp.zeros(batch, jnp.int32))
+    return _compiled_expand(sc.problem, batch, args)[1]
+
+
 @dataclass
 class Counters:
     """A plan's work (mutable, filled as it plans): posture calls, QP solves, compile time (s)."""
@@ -179,18 +209,19 @@ class Counters:
 
 
 def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: Counters | None = None,
-                 deadline: float = float("inf"), clock: Callable[[], float] = time.perf_counter):
+                 deadline: float = float("inf"), clock: Callable[[], float] = time.perf_counter,
+                 batch: int | None = None):
     """Solve posture calls (parent, foot, surface) of one layer in fixed-size batches.
 
     Args: q (P, 25) parent witness postures; ``stances`` P dicts of stance arrays;
     ``pairs`` list of (parent index, foot, surface); ``deadline`` a ``clock()`` value
     after which no further batch is started. Returns the ``PostureResult`` of
     every pair as NumPy arrays with leading axis len(pairs), or None if the deadline
-    stopped the layer (the calls made are still counted). Batches are padded to
-    ``search.batch_size`` with copies of the first call, so one compiled function serves
-    every layer.
+    stopped the layer (the calls made are still counted). Batches are padded to ``batch``
+    calls (default ``search.batch_size``) with copies of the first call, so one compiled
+    function serves every layer; a row's result does not depend on the batch size.
     """
-    B = sc.search.batch_size
+    B = batch or sc.search.batch_size
     n = len(pairs)
     n_pad = -n % B
     idx = [p[0] for p in pairs] + [pairs[0][0]] * n_pad
@@ -382,7 +413,7 @@ def assemble(sc, seed, root, trace, counters, wall) -> Plan:
         kinds.append(int(kind))
         stances.append(b.data.stance)
     q = np.concatenate(qs)
-    kin = jax.vmap(lambda x: forward_kinematics(robot, x))(jnp.asarray(q))
+    feet, com = trajectory_kinematics(robot, q)
     st = {k: np.stack([s[k] for s in stances]) for k in stances[0]}
     final = trace.moves[-1][1] if trace.moves else root
     nq = q.shape[1]
@@ -403,12 +434,13 @@ def assemble(sc, seed, root, trace, counters, wall) -> Plan:
         "goal_height_tolerance": sc.goal_height_tolerance,
         "final_goal_error": goal_error(sc, final.data.q)[0], "final_height_error": goal_error(sc, final.data.q)[1],
         "start_potential": root.potential, "final_potential": final.potential,
-        "search": dict(sc.search.__dict__), "versions": machine.versions(), "device": machine.device(),
+        "search": dict(sc.search.__dict__), "qp_backend": sc.params.qp_backend,
+        "versions": machine.versions(), "device": machine.device(),
         "dtype": str(q.dtype),
     }
     return Plan(
-        q=q, step=np.concatenate(steps), stage=np.concatenate(stages), foot_positions=np.asarray(kin.feet),
-        com=np.asarray(kin.com), witness_q=np.asarray(witness).reshape(-1, nq), foot_of_interest=np.asarray(foi, int),
+        q=q, step=np.concatenate(steps), stage=np.concatenate(stages), foot_positions=feet,
+        com=com, witness_q=np.asarray(witness).reshape(-1, nq), foot_of_interest=np.asarray(foi, int),
         surface_of_interest=np.asarray(soi, int), move=np.asarray(kinds, int),
         stance_points=st["feet"] - radius[None, :, None] * st["normals"], stance_in_contact=st["in_contact"],
         stance_surface=st["surface"], stance_normals=st["normals"], meta=meta,

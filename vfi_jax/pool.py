@@ -1,29 +1,48 @@
-"""Many plans of one scenario searched together, with one batched posture call per round.
+"""Many plans searched together, every round's layers solved in a few batched posture calls.
 
-Each plan (a seed) runs its own search machine (:func:`vfi_jax.search.searching`), the rule
-:func:`vfi_jax.planner.plan` runs through :func:`~vfi_jax.search.search`. A *round* gathers
-the request of every plan still searching (the nodes of one layer: every active machine has
-exactly one), turns the nodes into posture calls (:func:`~vfi_jax.planner.layer_pairs`),
-solves all of them with one :func:`~vfi_jax.planner.expand_layer` call in fixed-size batches
-(so the batches are full where one plan's layers would leave them mostly padding), gives
-each plan its nodes' children (:func:`~vfi_jax.planner.attach_children` over the plan's own
-nodes, so the balance term is batched as when planned alone) and resumes the machines. The
-rows of a batched posture call do not depend on each other, so a pooled plan is the plan
-:func:`~vfi_jax.planner.plan` makes alone (tests/test_pool.py).
+Each plan (a :class:`Job`: a scenario and a seed) runs its own search machine
+(:func:`vfi_jax.search.searching`, the rule :func:`vfi_jax.planner.plan` runs alone). A
+*round* gathers the request of every active plan (the nodes of one layer: an active machine
+has exactly one), turns the nodes into posture calls (:func:`~vfi_jax.planner.layer_pairs`),
+solves all calls of plans whose scenarios share a compiled expand call together, in
+batches of bucketed sizes (:func:`buckets`: powers of two from ``min_batch`` up to
+``max_batch``, so a pool compiles a handful of shapes however its rounds vary), gives each
+plan its nodes' children (:func:`~vfi_jax.planner.attach_children` over the plan's own
+nodes) and resumes the machines. The rows of a batched posture call do not depend on each
+other or on the batch size, so a pooled plan is the plan :func:`~vfi_jax.planner.plan`
+makes alone (tests/test_pool.py).
 
-Clocks. A plan's ``timeout_s`` runs on a clock of its own: the rounds it took part in (every
-round from its start to its end, without compile time, as for a plan alone) and the time its
-own machine ran between them, not the time spent advancing the other plans' machines.
+Slots. At most ``slots`` plans are active; the others wait in a queue, and a plan that
+ends leaves its slot to the next one at once, before the next round (as a serving system
+refills its batch per iteration), so the batches stay full until the queue runs dry.
+
+Clocks and budgets. A plan's ``timeout_s`` runs on a clock of its own: the rounds it took
+part in (every round from its start to its end, without compile time, as for a plan alone)
+and the time its own machine ran between them, not the time spent advancing the others.
 Unlike a plan alone, a round is not cut between batches at one plan's deadline (the others
 go on): a plan past its timeout ends with ``TIMEOUT`` after the round, its last layer
 complete. ``max_posture_calls`` counts each plan's own calls, as alone.
 
-The plans share one scenario, so one compiled expand call serves them all.
+Failures. A plan that raises — its start, its search machine, its share of a round or its
+assembly — ends as a :class:`PlanError` and the others go on; where a batched call itself
+raises, each plan's share of it is solved again on its own, so only the plans whose calls
+fail are lost. :func:`pooled` yields every plan as it ends, so a caller can write it at
+once (:mod:`vfi_jax.runs`) and an interrupted pool loses only the plans in flight.
+
+Several scenarios in one pool: plans whose scenarios have equal compiled shapes (and equal
+posture parameters, which are compiled in) share the compiled expand call but not its
+batches; :func:`vfi_jax.scenario.pad_to_common` pads the environments and guides of several
+scenarios to one shape, so that a mixed experiment compiles once per parameter set.
 """
 
 from __future__ import annotations
 
+import os
 import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
 
 import jax
 import numpy as np
@@ -33,6 +52,74 @@ from vfi_jax import scenario as scm
 from vfi_jax.plan import Plan
 from vfi_jax.search import SearchTrace, advance, searching
 
+MIN_BATCH = 8  # the smallest bucket: the scenarios' own batch size
+MAX_BATCH = 1024  # the largest bucket: about where a GPU's posture calls/s stop growing (docs/pool.md)
+SLOTS = 256  # plans active at once
+
+
+@dataclass(frozen=True)
+class Job:
+    """One plan to make: ``scenario`` (loaded and settled, :func:`vfi_jax.planner.settle`)
+    from the start drawn with ``seed``."""
+
+    scenario: scm.Scenario
+    seed: int
+
+
+@dataclass(frozen=True)
+class PlanError:
+    """A pooled plan that raised, in place of its :class:`~vfi_jax.plan.Plan`: where
+    (``stage``: start, search, expand, assemble), the exception as ``Type: message`` and
+    its traceback. ``meta`` holds the fields of a plan's meta that a record needs, with
+    ``status`` ``"ERROR"``."""
+
+    scenario: str
+    seed: int
+    horizon: int
+    stage: str
+    error: str
+    traceback: str = field(repr=False, default="")
+    reached_goal = False
+
+    @property
+    def meta(self) -> dict:
+        return {"scenario": self.scenario, "seed": self.seed, "horizon": self.horizon, "status": "ERROR",
+                "reached_goal": False, "error": self.error, "error_stage": self.stage}
+
+
+def buckets(n: int, min_batch: int = MIN_BATCH, max_batch: int = MAX_BATCH) -> list[int]:
+    """Batch sizes that hold ``n`` posture calls: as many ``max_batch`` as fill, then the
+    smallest ``min_batch · 2^k`` that holds the rest. ``max_batch`` must be ``min_batch · 2^k``."""
+    if min_batch < 1 or max_batch < min_batch or (max_batch // min_batch) & (max_batch // min_batch - 1) \
+            or max_batch % min_batch:
+        raise ValueError(f"buckets: expected max_batch = min_batch · 2^k, got {min_batch}, {max_batch}")
+    out = [max_batch] * (n // max_batch)
+    rest = n % max_batch
+    if rest:
+        b = min_batch
+        while b < rest:
+            b *= 2
+        out.append(b)
+    return out
+
+
+@dataclass
+class RoundInfo:
+    """What a round did, for progress reports and benchmarks: plans done / active / queued
+    after it, the plans that took part, the posture calls it made, the batches they went in
+    and those batches' sizes summed (calls plus padding), its time (s, compile included) and
+    compile time (s)."""
+
+    done: int
+    active: int
+    queued: int
+    planned: int
+    calls: int
+    batches: int
+    padded: int
+    seconds: float
+    compile_s: float
+
 
 class _OwnClock:
     """A pooled plan's planning time (s): the rounds it took part in plus its machine's own
@@ -40,6 +127,7 @@ class _OwnClock:
 
     def __init__(self) -> None:
         self.spent = 0.0
+        self.machine_s = 0.0  # of which the machine's own running time
         self.since: float | None = None  # perf_counter at which the machine was resumed, while it runs
 
     def __call__(self) -> float:
@@ -51,71 +139,235 @@ class _OwnClock:
         try:
             return advance(machine, reply)
         finally:
-            self.spent += time.perf_counter() - self.since
+            ran = time.perf_counter() - self.since
+            self.spent += ran
+            self.machine_s += ran
             self.since = None
 
 
-def plan_many(sc: scm.Scenario, seeds, horizon: int | None = None, progress=None, **overrides) -> list[Plan]:
-    """Plan the loaded scenario ``sc`` from the start of every seed in ``seeds``, all
-    searches together (module docstring). ``horizon``, ``overrides`` and the returned
-    :class:`Plan` s (in the order of ``seeds``) are those of :func:`vfi_jax.planner.plan`;
-    ``progress(info)`` is called after every executed step of any plan, ``info["seed"]``
-    naming it. ``planning_time_s`` of a plan is the wall time from the pool's start to the
-    plan's end. Raises as :func:`vfi_jax.planner.plan` does."""
-    if not isinstance(sc, scm.Scenario):
-        raise TypeError(f"pool.plan_many: expected a loaded Scenario, got {type(sc).__name__}")
-    sc = planner.settle(sc, horizon, overrides)
-    s = sc.search
-    seeds = list(seeds)
-    starts = [planner.start(sc, seed, progress, {"seed": seed}) for seed in seeds]
-    t0 = min((st[4] for st in starts), default=time.perf_counter())
-    clocks = [_OwnClock() for _ in seeds]
-    machines = [searching(root, planner.goal_test(sc), s.horizon, s.progress_tol, s.max_backups, s.max_steps,
-                          s.timeout_s, on_move, budget, s.deepening, clock, s.target)
-                for (root, _, on_move, budget, _), clock in zip(starts, clocks)]
-    out = [clock.resume(m) for clock, m in zip(clocks, machines)]
-    walls = [time.perf_counter() - t0 if isinstance(o, SearchTrace) else 0.0 for o in out]
-    while True:
-        active = [i for i, o in enumerate(out) if not isinstance(o, SearchTrace)]
-        if not active:
-            break
-        took = _round(sc, [out[i] for i in active], [starts[i][1] for i in active])
-        for i in active:
-            clocks[i].spent += took
-            out[i] = clocks[i].resume(machines[i])
-            if isinstance(out[i], SearchTrace):
-                walls[i] = time.perf_counter() - t0
-    return [planner.assemble(sc, seed, st[0], trace, st[1], wall)
-            for seed, st, trace, wall in zip(seeds, starts, out, walls)]
+@dataclass
+class _Active:
+    """A plan in its slot: its job's index, the search's root, counters, clock, machine and
+    current request (a list of nodes)."""
+
+    index: int
+    job: Job
+    root: object
+    counters: planner.Counters
+    clock: _OwnClock
+    machine: object
+    request: list
+    t0: float
+    share_s: float = 0.0  # its calls' share of the rounds' posture-call time (s, compiling excluded)
 
 
-def _round(sc: scm.Scenario, requests: list, counters: list) -> float:
-    """Expand every request (a list of nodes) of a round with one posture call, setting the
-    nodes' children; counts each plan's calls, QP solves and the round's compile time in its
-    ``counters``. Returns the round's time (s) without compiling."""
-    t = time.perf_counter()
-    pairs: list[tuple[int, int, int]] = []
-    nodes: list = []  # of Nodes whose data are the planner's steps
-    spans = []
-    for request in requests:
-        own = planner.layer_pairs(sc, request)
-        spans.append((len(pairs), len(pairs) + len(own)))
-        pairs += [(i + len(nodes), f, surf) for i, f, surf in own]
-        nodes += request
-    res, spent = None, planner.Counters()
-    if pairs:
-        res = planner.expand_layer(sc, np.stack([n.data.q for n in nodes]), [n.data.stance for n in nodes], pairs,
-                                   spent)
-    at = 0
-    for request, (a, b), c in zip(requests, spans, counters):
-        if a == b:  # no posture call: the plan's nodes have no children
-            for n in request:
+def _error(job: Job, stage: str, err: BaseException) -> PlanError:
+    sc = job.scenario
+    return PlanError(sc.name, job.seed, sc.search.horizon, stage, f"{type(err).__name__}: {err}",
+                     "".join(traceback.format_exception(err)))
+
+
+def pooled(jobs: Iterable[Job], slots: int = SLOTS, min_batch: int = MIN_BATCH, max_batch: int = MAX_BATCH,
+           progress: Callable | None = None, on_round: Callable[[RoundInfo], None] | None = None,
+           ) -> Iterator[tuple[int, Plan | PlanError]]:
+    """Search the plans of ``jobs`` together (module docstring), yielding ``(index, plan)``
+    as each ends: ``index`` its position in ``jobs``, ``plan`` a :class:`Plan` or a
+    :class:`PlanError`. ``progress(info)`` is called after every executed step of any plan
+    (:func:`vfi_jax.planner.plan`'s ``info``, with ``seed`` and ``scenario``), ``on_round``
+    after every round. ``planning_time_s`` of a plan is the wall time from its start to its
+    end, while it shared the rounds with the others; ``meta["pool_share_s"]`` is what it cost
+    the pool: its calls' share of the rounds' posture-call time (by number of calls,
+    compiling excluded) plus its search machine's own running time. Raises ``ValueError`` on
+    bad ``slots`` or batch sizes; never on a plan's failure."""
+    if slots < 1:
+        raise ValueError(f"slots: expected ≥ 1, got {slots}")
+    buckets(0, min_batch, max_batch)  # checks the sizes
+    queue = deque(enumerate(jobs))
+    active: list[_Active] = []
+    done = 0
+    while queue or active:
+        finished: list[tuple[int, Plan | PlanError]] = []
+        while queue and len(active) < slots:  # refill the free slots
+            index, job = queue.popleft()
+            slot = _begin(index, job, progress)
+            if isinstance(slot, _Active):
+                active.append(slot)
+            else:
+                finished.append((index, slot))
+        t = time.perf_counter()
+        calls, batches, compile_s, failed = _round(active, min_batch, max_batch)
+        took = time.perf_counter() - t
+        planned = len(active)
+        still = []
+        for a in active:
+            if a.index in failed:
+                finished.append((a.index, failed[a.index]))
+                continue
+            a.clock.spent += took - compile_s
+            out = _resume(a)
+            if isinstance(out, _Active):
+                still.append(a)
+            else:
+                finished.append((a.index, out))
+        active = still
+        for item in finished:
+            done += 1
+            yield item
+        if on_round is not None:
+            on_round(RoundInfo(done, len(active), len(queue), planned, calls, len(batches), sum(batches), took,
+                               compile_s))
+
+
+def _begin(index: int, job: Job, progress) -> _Active | Plan | PlanError:
+    """Start the plan of ``job``: its slot with its first request, or the plan already
+    (a search that ends before its first layer), or the error."""
+    sc = job.scenario
+    try:
+        root, counters, on_move, budget, t0 = planner.start(sc, job.seed, progress,
+                                                            {"seed": job.seed, "scenario": sc.name})
+        s = sc.search
+        clock = _OwnClock()
+        machine = searching(root, planner.goal_test(sc), s.horizon, s.progress_tol, s.max_backups, s.max_steps,
+                            s.timeout_s, on_move, budget, s.deepening, clock, s.target)
+    except Exception as err:  # noqa: BLE001 — a plan's failure is its record, not the pool's
+        return _error(job, "start", err)
+    return _resume(_Active(index, job, root, counters, clock, machine, [], t0))
+
+
+def _resume(a: _Active) -> _Active | Plan | PlanError:
+    """Resume ``a``'s machine: ``a`` with its next request, or its finished plan, or the error."""
+    try:
+        out = a.clock.resume(a.machine)
+    except Exception as err:  # noqa: BLE001
+        return _error(a.job, "search", err)
+    if not isinstance(out, SearchTrace):
+        a.request = out
+        return a
+    try:
+        plan = planner.assemble(a.job.scenario, a.job.seed, a.root, out, a.counters, time.perf_counter() - a.t0)
+    except Exception as err:  # noqa: BLE001
+        return _error(a.job, "assemble", err)
+    plan.meta["pool_share_s"] = a.share_s + a.clock.machine_s
+    return plan
+
+
+def _compile_key(sc: scm.Scenario):
+    """Plans whose scenarios have equal keys can share one compiled expand call: the
+    problem's structure (the static posture parameters in it), shapes and dtypes."""
+    leaves, tree = jax.tree.flatten(sc.problem)
+    return tree, tuple((leaf.shape, leaf.dtype) for leaf in leaves)
+
+
+def _round(active: list[_Active], min_batch: int, max_batch: int) -> tuple[int, list[int], float, dict]:
+    """Expand every active plan's request, setting its nodes' children: the calls of the plans of
+    one scenario in one batched call (:func:`_solve`). Counts each plan's calls, QP solves and
+    the round's compile time in its counters. Returns (calls made, the sizes of the batches,
+    compile time s, the plans that failed: index → error)."""
+    failed: dict[int, PlanError] = {}
+    groups: dict[int, list[tuple[_Active, list]]] = {}
+    for a in active:
+        try:
+            pairs = planner.layer_pairs(a.job.scenario, a.request)
+        except Exception as err:  # noqa: BLE001
+            failed[a.index] = _error(a.job, "expand", err)
+            continue
+        if not pairs:
+            for n in a.request:
                 n.children = []
-        else:
-            share = jax.tree.map(lambda x, a=a, b=b: x[a:b], res)
-            planner.attach_children(sc, request, [(i - at, f, surf) for i, f, surf in pairs[a:b]], share)
-            c.posture_calls += b - a
-            c.qp_solves += int(share.qp_solves.sum())
-        c.compile_s += spent.compile_s
-        at += len(request)
-    return time.perf_counter() - t - spent.compile_s
+            continue
+        groups.setdefault(id(a.job.scenario.problem), []).append((a, pairs))  # horizons of a scenario too
+    calls, compile_s, batches = 0, 0.0, []
+    for members in groups.values():
+        spent = planner.Counters()
+        t = time.perf_counter()
+        try:
+            shares = _solve(members, spent, min_batch, max_batch)
+        except Exception:  # noqa: BLE001 — find the plans whose calls fail: each share on its own
+            shares = []
+            for m in members:
+                try:
+                    shares += _solve([m], spent, min_batch, max_batch)
+                except Exception as err:  # noqa: BLE001
+                    failed[m[0].index] = _error(m[0].job, "expand", err)
+                    shares.append(None)
+        for (a, pairs), share in zip(members, shares):
+            if share is None:
+                continue
+            try:
+                planner.attach_children(a.job.scenario, a.request, pairs, share)
+            except Exception as err:  # noqa: BLE001
+                failed[a.index] = _error(a.job, "expand", err)
+                continue
+            a.counters.posture_calls += len(pairs)
+            a.counters.qp_solves += int(share.qp_solves.sum())
+        took = time.perf_counter() - t - spent.compile_s
+        batches += buckets(sum(len(p) for _, p in members), min_batch, max_batch)
+        for a, pairs in members:
+            a.share_s += took * len(pairs) / max(1, sum(len(p) for _, p in members))
+        calls += spent.posture_calls
+        compile_s += spent.compile_s
+    for a in active:
+        a.counters.compile_s += compile_s
+    return calls, batches, compile_s, failed
+
+
+def _solve(members: list[tuple[_Active, list]], spent: planner.Counters, min_batch: int, max_batch: int) -> list:
+    """The posture calls of ``members`` (plans of one scenario, each with its request's
+    pairs) in batches of :func:`buckets` sizes: each member's share of the results."""
+    sc = members[0][0].job.scenario
+    nodes: list = []
+    pairs: list[tuple[int, int, int]] = []
+    spans: list[tuple[int, int]] = []
+    for a, own in members:
+        spans.append((len(pairs), len(pairs) + len(own)))
+        pairs += [(i + len(nodes), f, s) for i, f, s in own]
+        nodes += a.request
+    q = np.stack([n.data.q for n in nodes])
+    stances = [n.data.stance for n in nodes]
+    outs, at = [], 0
+    for b in buckets(len(pairs), min_batch, max_batch):
+        chunk = pairs[at:at + b]
+        outs.append(planner.expand_layer(sc, q, stances, chunk, spent, batch=b))
+        at += b
+    res = jax.tree.map(lambda *x: np.concatenate(x), *outs)
+    return [jax.tree.map(lambda x, a=a, b=b: x[a:b], res) for a, b in spans]
+
+
+def precompile(scenarios: Iterable[scm.Scenario], min_batch: int = MIN_BATCH, max_batch: int = MAX_BATCH,
+               workers: int | None = None) -> float:
+    """Compile the expand call of every distinct problem of ``scenarios`` at every bucket size
+    from ``min_batch`` to ``max_batch`` (:func:`buckets`), ``workers`` compiles at a time
+    (default: one per CPU core), so that a pool does not stop to compile a new shape in the
+    middle of its rounds, one compile after another. Returns the wall time (s)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    buckets(0, min_batch, max_batch)  # checks the sizes
+    distinct = list({_compile_key(sc): sc for sc in scenarios}.values())  # one compile serves equal keys
+    sizes = [min_batch * 2**k for k in range((max_batch // min_batch).bit_length())]
+    t = time.perf_counter()
+    with ThreadPoolExecutor(workers or os.cpu_count() or 1) as ex:
+        list(ex.map(lambda task: planner.compile_expand(*task), [(sc, b) for sc in distinct for b in sizes]))
+    return time.perf_counter() - t
+
+
+def plan_many(sc: scm.Scenario | Iterable[Job], seeds: Iterable[int] = (), horizon: int | None = None,
+              progress=None, slots: int = SLOTS, min_batch: int = MIN_BATCH, max_batch: int = MAX_BATCH,
+              on_round: Callable[[RoundInfo], None] | None = None, **overrides) -> list[Plan | PlanError]:
+    """Plan the loaded scenario ``sc`` from the start of every seed in ``seeds``, all
+    searches together (module docstring), or, with ``sc`` a list of :class:`Job` s, those
+    plans. ``horizon`` and ``overrides`` (``SearchSettings`` fields) are those of
+    :func:`vfi_jax.planner.plan` and apply to a scenario, not to jobs. Returns the plans in
+    the order of the seeds (or jobs): a :class:`Plan`, or a :class:`PlanError` for a plan that
+    raised. Raises ``TypeError`` on anything but a Scenario or jobs, and ``ValueError`` on a
+    bad horizon, ``target`` or pool size."""
+    if isinstance(sc, scm.Scenario):
+        settled = planner.settle(sc, horizon, overrides)
+        jobs = [Job(settled, seed) for seed in seeds]
+    else:
+        jobs = list(sc)
+        if any(not isinstance(j, Job) for j in jobs) or horizon is not None or overrides or tuple(seeds):
+            raise TypeError("pool.plan_many: expected a loaded Scenario (with seeds), or a list of Jobs alone")
+    out: list[Plan | PlanError | None] = [None] * len(jobs)
+    for index, p in pooled(jobs, slots, min_batch, max_batch, progress, on_round):
+        out[index] = p
+    return out  # type: ignore[return-value]

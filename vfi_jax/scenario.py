@@ -188,3 +188,65 @@ def with_params(sc: Scenario, **changes) -> Scenario:
     """A copy of ``sc`` with posture-generator parameters changed (e.g. ``qp_backend="cuda"``)."""
     return with_problem(dataclasses.replace(sc, params=dataclasses.replace(sc.params, **changes)))
 
+
+
+@dataclass(frozen=True)
+class Shape:
+    """The padded sizes of a scenario's problem (its compiled shapes): obstacle faces P,
+    activation planes per face A, contact patches S, boundary planes per patch V, guide
+    waypoints W (``environment.make_environment``, ``guide.make_guide``)."""
+
+    P: int
+    A: int
+    S: int
+    V: int
+    W: int
+
+    def join(self, other: Shape) -> Shape:
+        """The smallest shape that holds both."""
+        return Shape(*(max(a, b) for a, b in zip(dataclasses.astuple(self), dataclasses.astuple(other))))
+
+
+def shape(sc: Scenario) -> Shape:
+    """The padded sizes of ``sc``'s environment and guide."""
+    e = sc.env
+    return Shape(e.obstacles.shape[0], e.activation.shape[1], e.surfaces.shape[0], e.bounds.shape[1],
+                 sc.guide.n_waypoints)
+
+
+def pad_to(sc: Scenario, size: Shape) -> Scenario:
+    """``sc`` with its environment and guide padded to ``size`` (masked planes, repeated
+    last waypoints), so that scenarios of one size share compiled posture calls. The
+    planning problem is the same, but the QPs get more (inactive) rows, which the
+    interior-point method's centring sees: plans move by round-off (1.6e-7 m on flat_ground,
+    seed 0, padded to chimney_walking's size; the same steps). Raises ``ValueError`` if
+    ``size`` is smaller than the scenario's own."""
+    own = shape(sc)
+    if own.join(size) != size:
+        raise ValueError(f"pad_to: {sc.name} has shape {own}, larger than {size} somewhere")
+    if own == size:
+        return sc
+    env = envm.make_environment(sc.faces, sc.surfaces, size.P, size.A, size.S, size.V)
+    g = sc.guide
+    n_feet, n_torso = np.asarray(g.n_feet_waypoints), int(g.n_torso_waypoints)
+    guide = gm.make_guide([np.asarray(g.feet)[i, :n_feet[i]] for i in range(len(n_feet))],
+                          np.asarray(g.torso)[:n_torso], np.asarray(g.orientation)[:n_torso], n_waypoints=size.W)
+    return with_problem(dataclasses.replace(sc, env=env, guide=guide))
+
+
+def pad_to_common(scenarios) -> list[Scenario]:
+    """``scenarios`` padded (:func:`pad_to`) so that those with equal posture parameters
+    (compiled into the posture call) and equal robots share one shape, each group its
+    largest; the order is kept."""
+    groups: dict = {}
+    for sc in scenarios:
+        key = (sc.params, _robot_key(sc.robot))
+        groups[key] = shape(sc) if key not in groups else groups[key].join(shape(sc))
+    return [pad_to(sc, groups[(sc.params, _robot_key(sc.robot))]) for sc in scenarios]
+
+
+def _robot_key(robot: Robot):
+    """A hashable identity of a robot's values."""
+    import jax
+
+    return tuple((leaf.shape, np.asarray(leaf).tobytes()) for leaf in jax.tree.leaves(robot))
