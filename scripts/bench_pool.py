@@ -8,8 +8,8 @@
 For each horizon and each N of ``--draws``, one pool plans N start draws of every scenario
 given (all of them together, as an experiment would), and the same plans are made one after
 another with ``planner.plan``. Sequential planning of one draw does not depend on the others,
-so its rate is measured on the first ``--sequential`` draws of each scenario (all N where N
-is smaller) and the table says how many; plans per hour count planning time without
+so its rate is measured once per horizon, on the first ``--sequential`` draws of each
+scenario (all N where N is smaller), and the table says on how many plans; plans per hour count planning time without
 compiling (compile time is listed apart: it is paid once per compiled shape and process,
 and the pool compiles one shape per batch size it uses).
 
@@ -23,6 +23,7 @@ the pool is in the JSON as ``precompile_s``); peak device memory (GiB, GPU only)
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 import typing
@@ -33,6 +34,7 @@ import jax
 from vfi_jax import machine as vm
 from vfi_jax import planner, pool, qp
 from vfi_jax.api import jobs
+from vfi_jax.cli import batch_sizes
 from vfi_jax.config.scenario import builtin_scenarios, load_scenario
 from vfi_jax.scenario import with_params
 
@@ -45,7 +47,14 @@ def _peak_gib() -> float | None:
 def _pooled(todo, a) -> dict:
     rounds: list[pool.RoundInfo] = []
     t = time.perf_counter()
-    plans = pool.plan_many(todo, slots=a.slots, min_batch=a.min_batch, max_batch=a.max_batch, on_round=rounds.append)
+    def on_round(r):
+        rounds.append(r)
+        if a.log:
+            print(f"   round {len(rounds)}: {r.planned} plans, {r.calls} calls in {r.batches} batches ({r.padded} "
+                  f"lanes), {r.seconds:.2f} s (compile {r.compile_s:.1f}, calls {r.posture_s:.2f}), "
+                  f"done {r.done}, queued {r.queued}", flush=True)
+
+    plans = pool.plan_many(todo, slots=a.slots, sizes=a.batches, on_round=on_round)
     wall = time.perf_counter() - t
     compile_s = sum(r.compile_s for r in rounds)
     calls = sum(r.calls for r in rounds)
@@ -59,6 +68,8 @@ def _pooled(todo, a) -> dict:
         "plans_per_h": 3600 * len(plans) / max(wall - compile_s, 1e-9),
         "plans_per_h_with_compile": 3600 * len(plans) / wall, "posture_calls": calls,
         "calls_per_s": calls / max(wall - compile_s, 1e-9), "rounds": len(rounds),
+        "posture_s": sum(r.posture_s for r in rounds),
+        "host_s": sum(r.seconds - r.compile_s - r.posture_s for r in rounds),
         "calls_per_s_64_active": sum(r.calls for r in busy) / busy_s if busy_s > 0 else None,
         "rounds_64_active": len(busy), "mean_calls_per_batch": calls / max(batches, 1),
         "batch_fill": calls / max(padded, 1), "peak_memory_gib": _peak_gib(),
@@ -93,24 +104,29 @@ def main():
     ap.add_argument("--precompile", action="store_true",
                     help="compile every batch size of every scenario in parallel first (pool.precompile)")
     ap.add_argument("--slots", type=int, default=pool.SLOTS)
-    ap.add_argument("--min-batch", type=int, default=pool.MIN_BATCH)
-    ap.add_argument("--max-batch", type=int, default=pool.MAX_BATCH)
+    ap.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
+                    help="the pool's batch sizes (vfi-jax plan --batches)")
+    ap.add_argument("--log", action="store_true", help="print every round")
     ap.add_argument("--out", default="benchmarks/pool.json")
     a = ap.parse_args()
     scenarios = [load_scenario(n) for n in a.scenarios or builtin_scenarios()]
     if a.qp_backend is not None:
         scenarios = [with_params(sc, qp_backend=a.qp_backend) for sc in scenarios]
     overrides = {k: v for k, v in (("max_posture_calls", a.max_calls), ("timeout_s", a.timeout)) if v is not None}
-    rows = []
+    rows, seqs = [], {}
     print(f"{'k':>2s} {'N':>4s} {'plans':>5s} {'seq/h':>8s} {'(of)':>4s} {'pool/h':>8s} {'ratio':>6s} {'calls/s':>8s} "
           f"{'≥64 act':>8s} {'per batch':>9s} {'fill':>5s} {'wall s':>7s} {'compile':>7s} {'GiB':>5s}", flush=True)
     for k in a.horizons:
         for n in a.draws:
             todo = jobs(scenarios, range(n), k, pad=a.pad, **overrides)
-            warm = pool.precompile([j.scenario for j in todo], a.min_batch, a.max_batch) if a.precompile else 0.0
+            warm = pool.precompile([j.scenario for j in todo], a.batches) if a.precompile else 0.0
+            if a.precompile:
+                print(f"   precompiled {len(a.batches.sizes)} sizes in {warm:.0f} s", flush=True)
             pooled = dict(_pooled(todo, a), precompile_s=warm)
             m = min(n, a.sequential)
-            seq = _sequential(jobs(scenarios, range(m), k, pad=a.pad, **overrides)) if m else None
+            if m and (k not in seqs or seqs[k]["plans"] < m * len(scenarios)):  # measured once per horizon
+                seqs[k] = _sequential(jobs(scenarios, range(m), k, pad=a.pad, **overrides))
+            seq = seqs.get(k)
             ratio = pooled["plans_per_h"] / seq["plans_per_h"] if seq else None
             rows.append({"horizon": k, "draws": n, "scenarios": [sc.name for sc in scenarios], "pooled": pooled,
                          "sequential": seq, "ratio": ratio})
@@ -121,13 +137,20 @@ def main():
                   + f"{pooled['calls_per_s']:8.1f} " + (f"{busy:8.1f} " if busy else f"{'-':>8s} ")
                   + f"{pooled['mean_calls_per_batch']:9.1f} {pooled['batch_fill']:5.2f} {pooled['wall_s']:7.0f} "
                   f"{pooled['compile_s']:7.0f} "
-                  + (f"{pooled['peak_memory_gib']:5.1f}" if pooled["peak_memory_gib"] is not None else "    -"),
-                  flush=True)
-    result = {"machine": vm.device(), "versions": vm.versions(), "dtype": "float64",
-              "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "args": vars(a), "rows": rows}
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(result, indent=2) + "\n")
+                  + (f"{pooled['peak_memory_gib']:5.1f}" if pooled["peak_memory_gib"] is not None else "    -")
+                  + f"   (host {pooled['host_s']:.0f} s, calls {pooled['posture_s']:.0f} s)", flush=True)
+            _write(a, rows)  # after every row: an interrupted benchmark keeps what it measured
     print(f"wrote {a.out}")
+
+
+def _write(a, rows):
+    args = {k: (dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v) for k, v in vars(a).items()}
+    result = {"machine": vm.device(), "versions": vm.versions(), "dtype": "float64",
+              "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "args": args, "rows": rows}
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(a.out + ".partial")
+    tmp.write_text(json.dumps(result, indent=2) + "\n")
+    tmp.replace(a.out)
 
 
 if __name__ == "__main__":

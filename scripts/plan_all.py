@@ -31,6 +31,7 @@ import numpy as np
 from vfi_jax import machine as vm
 from vfi_jax import pool, qp
 from vfi_jax.api import jobs
+from vfi_jax.cli import batch_sizes
 from vfi_jax.config.scenario import builtin_scenarios, load_scenario
 from vfi_jax.plan import Plan, save_plan
 from vfi_jax.runs import RunWriter, plan_name, record
@@ -84,7 +85,8 @@ def main():
     ap.add_argument("--label", default="", help="label of this experiment arm, stored in each JSONL line")
     a = ap.parse_args()
     ap.add_argument("--slots", type=int, default=pool.SLOTS, help="plans searched at once (vfi_jax.pool)")
-    ap.add_argument("--max-batch", type=int, default=pool.MAX_BATCH, help="largest batch of posture calls")
+    ap.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
+                    help="the pool's batch sizes (vfi-jax plan --batches)")
     a = ap.parse_args()
     names = a.scenarios or builtin_scenarios()
     overrides = {key: value for key, value in (("timeout_s", a.timeout), ("batch_size", a.batch_size),
@@ -99,7 +101,7 @@ def main():
     rows = []
     print(f"{'scenario':18s} {'k':>2s} {'seed':>4s} {'status':13s} {'steps':>5s} {'changes':>7s} "
           f"{'plan s':>7s} {'compile s':>9s} {'calls':>6s} {'QPs':>8s}")
-    for _, p in pool.pooled(todo, slots=a.slots, max_batch=a.max_batch):  # each plan as it ends
+    for _, p in pool.pooled(todo, slots=a.slots, sizes=a.batches):  # each plan as it ends
         row = writer.write(p) if writer else record(p, a.label)
         if not writer and a.plans_dir and isinstance(p, Plan):
             save_plan(p, Path(a.plans_dir) / plan_name(p.meta))

@@ -43,10 +43,10 @@ def jobs(scenarios=DEFAULT_SCENARIO, seeds=(0,), horizons=None, pad: bool = Fals
 
 
 def plan_many(scenarios=DEFAULT_SCENARIO, seeds=(0,), horizons=None, progress=None, slots: int = pool.SLOTS,
-              max_batch: int = pool.MAX_BATCH, **overrides) -> list[Plan | PlanError]:
+              sizes: pool.Buckets | None = None, **overrides) -> list[Plan | PlanError]:
     """Plan every scenario × horizon × seed of :func:`jobs`, all searches together in one
-    pool (:mod:`vfi_jax.pool`: at most ``slots`` at once, posture calls in batches of up to
-    ``max_batch``). Returns the plans in the order of :func:`jobs`: each a
+    pool (:mod:`vfi_jax.pool`: at most ``slots`` at once, posture calls in batches of
+    ``sizes``). Returns the plans in the order of :func:`jobs`: each a
     :class:`~vfi_jax.plan.Plan`, the plan :func:`plan` makes alone, or a
     :class:`~vfi_jax.pool.PlanError` where planning raised (the others go on).
     ``progress(info)`` is called after every executed step of any plan (``info["seed"]``
@@ -54,4 +54,4 @@ def plan_many(scenarios=DEFAULT_SCENARIO, seeds=(0,), horizons=None, progress=No
     :func:`vfi_jax.pool.pooled` with a :class:`vfi_jax.runs.RunWriter` (as ``vfi-jax plan
     --seeds`` does)."""
     return pool.plan_many(jobs(scenarios, seeds, horizons, **overrides), progress=progress, slots=slots,
-                          max_batch=max_batch)
+                          sizes=sizes)

@@ -189,6 +189,20 @@ def seed_list(text: str) -> list[int]:
     return out
 
 
+def batch_sizes(text: str):
+    """The ``vfi_jax.pool.Buckets`` of ``--batches MIN,MAX,RATIO``. Raises
+    ``argparse.ArgumentTypeError`` on anything else."""
+    from vfi_jax.pool import Buckets
+
+    parts = text.split(",")
+    if len(parts) != 3 or not all(x.strip().isdigit() for x in parts):
+        raise argparse.ArgumentTypeError(f"expected MIN,MAX,RATIO such as 8,1024,2, got {text!r}")
+    try:
+        return Buckets(*(int(x) for x in parts))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def draws(text: str) -> list[int]:
     """The seeds of ``--draws N``: 0 to N − 1. Raises ``argparse.ArgumentTypeError`` unless N ≥ 1."""
     if not text.isdigit() or int(text) < 1:
@@ -248,7 +262,7 @@ def _plan_pooled(args: argparse.Namespace) -> int:
     bar = _PoolProgress(len(todo), not args.quiet)
     rows, t = [], time.perf_counter()
     try:
-        for _, result in pooled(todo, slots=args.slots, max_batch=args.max_batch, on_round=bar):
+        for _, result in pooled(todo, slots=args.slots, sizes=args.batches, on_round=bar):
             rows.append(writer.write(result))
             bar.errors += rows[-1]["status"] == "ERROR"
     finally:
@@ -304,8 +318,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="go on with the run in --out: skip the plans its plans.jsonl holds (many plans)")
     p.add_argument("--label", default="", help="label of the run, in each plans.jsonl line (many plans)")
     p.add_argument("--slots", type=int, default=256, help="plans searched at once (many plans; default 256)")
-    p.add_argument("--max-batch", type=int, default=1024,
-                   help="largest batch of posture calls, 8·2^k (many plans; default 1024)")
+    p.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
+                   help="batch sizes of posture calls, MIN·RATIO^k up to MAX (many plans; default 8,1024,2; "
+                        "on a GPU 64,1024,4 compiles less)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_plan)
 

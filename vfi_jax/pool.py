@@ -4,9 +4,8 @@ Each plan (a :class:`Job`: a scenario and a seed) runs its own search machine
 (:func:`vfi_jax.search.searching`, the rule :func:`vfi_jax.planner.plan` runs alone). A
 *round* gathers the request of every active plan (the nodes of one layer: an active machine
 has exactly one), turns the nodes into posture calls (:func:`~vfi_jax.planner.layer_pairs`),
-solves all calls of plans whose scenarios share a compiled expand call together, in
-batches of bucketed sizes (:func:`buckets`: powers of two from ``min_batch`` up to
-``max_batch``, so a pool compiles a handful of shapes however its rounds vary), gives each
+solves the calls of all plans of one scenario together, in batches of a few fixed sizes
+(:class:`Buckets`, so a pool compiles a handful of shapes however its rounds vary), gives each
 plan its nodes' children (:func:`~vfi_jax.planner.attach_children` over the plan's own
 nodes) and resumes the machines. The rows of a batched posture call do not depend on each
 other or on the batch size, so a pooled plan is the plan :func:`~vfi_jax.planner.plan`
@@ -52,8 +51,6 @@ from vfi_jax import scenario as scm
 from vfi_jax.plan import Plan
 from vfi_jax.search import SearchTrace, advance, searching
 
-MIN_BATCH = 8  # the smallest bucket: the scenarios' own batch size
-MAX_BATCH = 1024  # the largest bucket: about where a GPU's posture calls/s stop growing (docs/pool.md)
 SLOTS = 256  # plans active at once
 
 
@@ -87,28 +84,47 @@ class PlanError:
                 "reached_goal": False, "error": self.error, "error_stage": self.stage}
 
 
-def buckets(n: int, min_batch: int = MIN_BATCH, max_batch: int = MAX_BATCH) -> list[int]:
-    """Batch sizes that hold ``n`` posture calls: as many ``max_batch`` as fill, then the
-    smallest ``min_batch · 2^k`` that holds the rest. ``max_batch`` must be ``min_batch · 2^k``."""
-    if min_batch < 1 or max_batch < min_batch or (max_batch // min_batch) & (max_batch // min_batch - 1) \
-            or max_batch % min_batch:
-        raise ValueError(f"buckets: expected max_batch = min_batch · 2^k, got {min_batch}, {max_batch}")
-    out = [max_batch] * (n // max_batch)
-    rest = n % max_batch
-    if rest:
-        b = min_batch
-        while b < rest:
-            b *= 2
-        out.append(b)
-    return out
+@dataclass(frozen=True)
+class Buckets:
+    """The batch sizes of a pool: ``min · ratio^k`` up to ``max`` (which must be one of
+    them). Each size is one compile per problem; a GPU's time per batch grows slowly with
+    its size, so there few sizes far apart (ratio 8) waste less than the compiles they
+    save, while a CPU's grows in proportion, so there every power of two (ratio 2) pays."""
+
+    min: int = 8
+    max: int = 1024
+    ratio: int = 2
+
+    def __post_init__(self):
+        k = 0
+        while self.min >= 1 and self.ratio >= 2 and self.min * self.ratio**k < self.max:
+            k += 1
+        if self.min < 1 or self.ratio < 2 or self.min * self.ratio**k != self.max:
+            raise ValueError(f"batch sizes: expected max = min · ratio^k with min ≥ 1 and ratio ≥ 2, "
+                             f"got min {self.min}, max {self.max}, ratio {self.ratio}")
+
+    @property
+    def sizes(self) -> list[int]:
+        """Every batch size, smallest first."""
+        out = [self.min]
+        while out[-1] < self.max:
+            out.append(out[-1] * self.ratio)
+        return out
+
+    def split(self, n: int) -> list[int]:
+        """Batch sizes that hold ``n`` posture calls: as many ``max`` as fill, then the
+        smallest size that holds the rest."""
+        rest = n % self.max
+        return [self.max] * (n // self.max) + ([next(b for b in self.sizes if b >= rest)] if rest else [])
 
 
 @dataclass
 class RoundInfo:
     """What a round did, for progress reports and benchmarks: plans done / active / queued
     after it, the plans that took part, the posture calls it made, the batches they went in
-    and those batches' sizes summed (calls plus padding), its time (s, compile included) and
-    compile time (s)."""
+    and those batches' sizes summed (calls plus padding), its time (s, compile included),
+    compile time (s) and the time in the batched calls (s, compile excluded; the rest of a
+    round is the host's: pairs, children, potentials, the search machines)."""
 
     done: int
     active: int
@@ -119,6 +135,7 @@ class RoundInfo:
     padded: int
     seconds: float
     compile_s: float
+    posture_s: float
 
 
 class _OwnClock:
@@ -167,7 +184,7 @@ def _error(job: Job, stage: str, err: BaseException) -> PlanError:
                      "".join(traceback.format_exception(err)))
 
 
-def pooled(jobs: Iterable[Job], slots: int = SLOTS, min_batch: int = MIN_BATCH, max_batch: int = MAX_BATCH,
+def pooled(jobs: Iterable[Job], slots: int = SLOTS, sizes: Buckets | None = None,
            progress: Callable | None = None, on_round: Callable[[RoundInfo], None] | None = None,
            ) -> Iterator[tuple[int, Plan | PlanError]]:
     """Search the plans of ``jobs`` together (module docstring), yielding ``(index, plan)``
@@ -181,7 +198,7 @@ def pooled(jobs: Iterable[Job], slots: int = SLOTS, min_batch: int = MIN_BATCH, 
     bad ``slots`` or batch sizes; never on a plan's failure."""
     if slots < 1:
         raise ValueError(f"slots: expected ≥ 1, got {slots}")
-    buckets(0, min_batch, max_batch)  # checks the sizes
+    sizes = sizes or Buckets()
     queue = deque(enumerate(jobs))
     active: list[_Active] = []
     done = 0
@@ -195,7 +212,7 @@ def pooled(jobs: Iterable[Job], slots: int = SLOTS, min_batch: int = MIN_BATCH, 
             else:
                 finished.append((index, slot))
         t = time.perf_counter()
-        calls, batches, compile_s, failed = _round(active, min_batch, max_batch)
+        calls, batches, compile_s, posture_s, failed = _round(active, sizes)
         took = time.perf_counter() - t
         planned = len(active)
         still = []
@@ -215,7 +232,7 @@ def pooled(jobs: Iterable[Job], slots: int = SLOTS, min_batch: int = MIN_BATCH, 
             yield item
         if on_round is not None:
             on_round(RoundInfo(done, len(active), len(queue), planned, calls, len(batches), sum(batches), took,
-                               compile_s))
+                               compile_s, posture_s))
 
 
 def _begin(index: int, job: Job, progress) -> _Active | Plan | PlanError:
@@ -258,11 +275,11 @@ def _compile_key(sc: scm.Scenario):
     return tree, tuple((leaf.shape, leaf.dtype) for leaf in leaves)
 
 
-def _round(active: list[_Active], min_batch: int, max_batch: int) -> tuple[int, list[int], float, dict]:
+def _round(active: list[_Active], sizes: Buckets) -> tuple[int, list[int], float, float, dict]:
     """Expand every active plan's request, setting its nodes' children: the calls of the plans of
     one scenario in one batched call (:func:`_solve`). Counts each plan's calls, QP solves and
     the round's compile time in its counters. Returns (calls made, the sizes of the batches,
-    compile time s, the plans that failed: index → error)."""
+    compile time s, time in the batched calls s, the plans that failed: index → error)."""
     failed: dict[int, PlanError] = {}
     groups: dict[int, list[tuple[_Active, list]]] = {}
     for a in active:
@@ -276,17 +293,18 @@ def _round(active: list[_Active], min_batch: int, max_batch: int) -> tuple[int, 
                 n.children = []
             continue
         groups.setdefault(id(a.job.scenario.problem), []).append((a, pairs))  # horizons of a scenario too
-    calls, compile_s, batches = 0, 0.0, []
+    calls, compile_s, posture_s, batches = 0, 0.0, 0.0, []
     for members in groups.values():
         spent = planner.Counters()
         t = time.perf_counter()
         try:
-            shares = _solve(members, spent, min_batch, max_batch)
+            shares = _solve(members, spent, sizes)
+            posture_s += time.perf_counter() - t - spent.compile_s
         except Exception:  # noqa: BLE001 — find the plans whose calls fail: each share on its own
             shares = []
             for m in members:
                 try:
-                    shares += _solve([m], spent, min_batch, max_batch)
+                    shares += _solve([m], spent, sizes)
                 except Exception as err:  # noqa: BLE001
                     failed[m[0].index] = _error(m[0].job, "expand", err)
                     shares.append(None)
@@ -301,19 +319,19 @@ def _round(active: list[_Active], min_batch: int, max_batch: int) -> tuple[int, 
             a.counters.posture_calls += len(pairs)
             a.counters.qp_solves += int(share.qp_solves.sum())
         took = time.perf_counter() - t - spent.compile_s
-        batches += buckets(sum(len(p) for _, p in members), min_batch, max_batch)
+        batches += sizes.split(sum(len(p) for _, p in members))
         for a, pairs in members:
             a.share_s += took * len(pairs) / max(1, sum(len(p) for _, p in members))
         calls += spent.posture_calls
         compile_s += spent.compile_s
     for a in active:
         a.counters.compile_s += compile_s
-    return calls, batches, compile_s, failed
+    return calls, batches, compile_s, posture_s, failed
 
 
-def _solve(members: list[tuple[_Active, list]], spent: planner.Counters, min_batch: int, max_batch: int) -> list:
+def _solve(members: list[tuple[_Active, list]], spent: planner.Counters, sizes: Buckets) -> list:
     """The posture calls of ``members`` (plans of one scenario, each with its request's
-    pairs) in batches of :func:`buckets` sizes: each member's share of the results."""
+    pairs) in batches of ``sizes``: each member's share of the results."""
     sc = members[0][0].job.scenario
     nodes: list = []
     pairs: list[tuple[int, int, int]] = []
@@ -325,7 +343,7 @@ def _solve(members: list[tuple[_Active, list]], spent: planner.Counters, min_bat
     q = np.stack([n.data.q for n in nodes])
     stances = [n.data.stance for n in nodes]
     outs, at = [], 0
-    for b in buckets(len(pairs), min_batch, max_batch):
+    for b in sizes.split(len(pairs)):
         chunk = pairs[at:at + b]
         outs.append(planner.expand_layer(sc, q, stances, chunk, spent, batch=b))
         at += b
@@ -333,25 +351,44 @@ def _solve(members: list[tuple[_Active, list]], spent: planner.Counters, min_bat
     return [jax.tree.map(lambda x, a=a, b=b: x[a:b], res) for a, b in spans]
 
 
-def precompile(scenarios: Iterable[scm.Scenario], min_batch: int = MIN_BATCH, max_batch: int = MAX_BATCH,
-               workers: int | None = None) -> float:
-    """Compile the expand call of every distinct problem of ``scenarios`` at every bucket size
-    from ``min_batch`` to ``max_batch`` (:func:`buckets`), ``workers`` compiles at a time
-    (default: one per CPU core), so that a pool does not stop to compile a new shape in the
-    middle of its rounds, one compile after another. Returns the wall time (s)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    buckets(0, min_batch, max_batch)  # checks the sizes
+def precompile(scenarios: Iterable[scm.Scenario], sizes: Buckets | None = None,
+               processes: int | None = None) -> float:
+    """Compile the expand call of every distinct problem of ``scenarios`` at every batch size
+    of ``sizes``, so that a pool does not stop to compile a new shape in the middle of its
+    rounds. Compiling holds Python's lock, so threads do not overlap it (measured: two compiles
+    on two cores, 78 s one after the other, 82 s in two threads); with JAX's persistent
+    compilation cache on (``JAX_COMPILATION_CACHE_DIR``), ``processes`` child processes
+    (default: one per compile, at most the CPU cores) compile into the cache side by side and
+    this process then loads each from it. Without the cache, one after another here.
+    Returns the wall time (s)."""
     distinct = list({_compile_key(sc): sc for sc in scenarios}.values())  # one compile serves equal keys
-    sizes = [min_batch * 2**k for k in range((max_batch // min_batch).bit_length())]
+    tasks = [(sc, b) for sc in distinct for b in (sizes or Buckets()).sizes]
     t = time.perf_counter()
-    with ThreadPoolExecutor(workers or os.cpu_count() or 1) as ex:
-        list(ex.map(lambda task: planner.compile_expand(*task), [(sc, b) for sc in distinct for b in sizes]))
+    cache = getattr(jax.config, "jax_compilation_cache_dir", None)
+    if cache and len(tasks) > 1 and processes != 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # the children share the GPU
+        workers = min(len(tasks), processes or os.cpu_count() or 1)
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+            list(ex.map(_compile_in_child, tasks, [cache] * len(tasks)))
+    for sc, b in tasks:
+        planner.compile_expand(sc, b)
     return time.perf_counter() - t
 
 
+def _compile_in_child(task: tuple[scm.Scenario, int], cache_dir: str) -> float:
+    """:func:`precompile`'s child: compile ``task`` (a scenario, a batch size) into the
+    persistent cache ``cache_dir``."""
+    import vfi_jax  # noqa: F401  — float64 and the CPU devices, as in the parent
+
+    jax.config.update("jax_compilation_cache_dir", cache_dir)
+    return planner.compile_expand(*task)
+
+
 def plan_many(sc: scm.Scenario | Iterable[Job], seeds: Iterable[int] = (), horizon: int | None = None,
-              progress=None, slots: int = SLOTS, min_batch: int = MIN_BATCH, max_batch: int = MAX_BATCH,
+              progress=None, slots: int = SLOTS, sizes: Buckets | None = None,
               on_round: Callable[[RoundInfo], None] | None = None, **overrides) -> list[Plan | PlanError]:
     """Plan the loaded scenario ``sc`` from the start of every seed in ``seeds``, all
     searches together (module docstring), or, with ``sc`` a list of :class:`Job` s, those
@@ -368,6 +405,6 @@ def plan_many(sc: scm.Scenario | Iterable[Job], seeds: Iterable[int] = (), horiz
         if any(not isinstance(j, Job) for j in jobs) or horizon is not None or overrides or tuple(seeds):
             raise TypeError("pool.plan_many: expected a loaded Scenario (with seeds), or a list of Jobs alone")
     out: list[Plan | PlanError | None] = [None] * len(jobs)
-    for index, p in pooled(jobs, slots, min_batch, max_batch, progress, on_round):
+    for index, p in pooled(jobs, slots, sizes, progress, on_round):
         out[index] = p
     return out  # type: ignore[return-value]
