@@ -1,12 +1,13 @@
 """Compare two planner variants the way the paper does (§6): BEST on two experiments.
 
 An experiment is a JSONL file, one plan per line, as ``scripts/plan_all.py --jsonl FILE --label
-NAME`` appends them (docs/statistics.md). This compares two arms — two files, or the two labels
-of one file — on stance changes and planning time (compile excluded) of the plans that reached
-the goal, with Kruschke's BEST (each arm a t-distribution; NumPyro NUTS): the difference of
-means, the effect size with its 95 % HDI, and the decision against a ROPE of ±0.1. Without
-arguments it compares the two arms of benchmarks/experiment_flat_shift.jsonl (flat_ground,
-five seeds, with and without the shifting stage). Under a minute on 2 CPU cores.
+NAME`` or ``vfi-jax plan SCENARIO --draws N --label NAME`` append them (docs/statistics.md).
+This compares two arms — two files, or the two labels of one file — on stance changes and
+planning time (compile excluded) of the plans that reached the goal, with Kruschke's BEST (each
+arm a t-distribution; NumPyro NUTS): the difference of means, the effect size with its 95 %
+HDI, and the decision against a ROPE of ±0.1. Without arguments it compares the two arms of
+benchmarks/experiment_flat_shift.jsonl (flat_ground, five seeds, with and without the shifting
+stage). Under a minute on 2 CPU cores.
 
     python examples/05_compare_variants.py [A.jsonl B.jsonl | ONE.jsonl]
 """
@@ -22,7 +23,8 @@ from vfi_jax.stats import best, load_runs
 EXAMPLE = Path(__file__).resolve().parent.parent / "benchmarks" / "experiment_flat_shift.jsonl"
 METRICS = {
     "stance changes": lambda r: r["n_stance_changes"],
-    "planning time (s)": lambda r: r["planning_time_s"] - r["compile_time_s"],
+    # a pooled plan's cost is its share of the pool's time (docs/pool.md); a plan alone's is its planning time
+    "planning time (s)": lambda r: r.get("pool_share_s", r["planning_time_s"] - r["compile_time_s"]),
 }
 
 

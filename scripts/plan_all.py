@@ -84,6 +84,7 @@ def main():
     ap.add_argument("--jsonl", default=None, help="append one JSON line per finished plan to this file")
     ap.add_argument("--label", default="", help="label of this experiment arm, stored in each JSONL line")
     a = ap.parse_args()
+    ap.add_argument("--pad", action="store_true", help="pad the scenarios alike: shared batches (docs/pool.md)")
     ap.add_argument("--slots", type=int, default=pool.SLOTS, help="plans searched at once (vfi_jax.pool)")
     ap.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
                     help="the pool's batch sizes (vfi-jax plan --batches)")
@@ -96,7 +97,7 @@ def main():
     scenarios = [load_scenario(n) for n in names]
     if a.qp_backend is not None:
         scenarios = [with_params(sc, qp_backend=a.qp_backend) for sc in scenarios]
-    todo = jobs(scenarios, a.seeds, a.horizons, **overrides)
+    todo = jobs(scenarios, a.seeds, a.horizons, pad=a.pad, **overrides)
     writer = RunWriter(a.jsonl, a.plans_dir, a.label) if a.jsonl else None
     rows = []
     print(f"{'scenario':18s} {'k':>2s} {'seed':>4s} {'status':13s} {'steps':>5s} {'changes':>7s} "

@@ -79,6 +79,7 @@ def test_console_script(tmp_path, bad_yaml):
     assert not (tmp_path / "x.xml").exists()
 
 
+@pytest.mark.parametrize("pooled", [[], ["--seeds", "0-1"]], ids=["one plan", "pooled"])
 @pytest.mark.parametrize(
     "argv, words",
     [
@@ -88,8 +89,9 @@ def test_console_script(tmp_path, bad_yaml):
         (["plan", "{offstart}"], "start: foot L1"),
     ],
 )
-def test_plan_bad_input(tmp_path, capsys, argv, words):
-    """Bad scenarios exit 2 with the file and key named, and write nothing."""
+def test_plan_bad_input(tmp_path, capsys, argv, words, pooled):
+    """Bad scenarios exit 2 with the file and key named, and write nothing, planned alone or
+    pooled."""
     import yaml
 
     from vfi_jax.config.scenario import _resolve
@@ -102,10 +104,37 @@ def test_plan_bad_input(tmp_path, capsys, argv, words):
         (tmp_path / f"{key[1:-1]}.yaml").write_text(yaml.safe_dump(data))
     argv = [str(tmp_path / f"{a[1:-1]}.yaml") if a in files else a for a in argv]
     out = tmp_path / "out"
-    assert main(argv + ["--out", str(out), "-q"]) == 2
+    assert main(argv + pooled + ["--out", str(out), "-q"]) == 2
     err = capsys.readouterr().err
     assert "vfi-jax: error:" in err and words in err, err
     assert not out.exists()
+
+
+def test_seeds_draws_and_batch_sizes_are_parsed_or_refused(capsys):
+    import argparse
+
+    from vfi_jax.cli import batch_sizes, draws, seed_list
+
+    assert seed_list("0-3,7,10-11") == [0, 1, 2, 3, 7, 10, 11] and draws("3") == [0, 1, 2]
+    assert batch_sizes("64,1024,4").sizes == [64, 256, 1024]
+    for bad, parse in (("3-1", seed_list), ("0-2,2", seed_list), ("a", seed_list), ("0", draws),
+                       ("8,1000,2", batch_sizes), ("8,64", batch_sizes)):
+        with pytest.raises(argparse.ArgumentTypeError):
+            parse(bad)
+    with pytest.raises(SystemExit) as exit_:
+        main(["plan", "--seeds", "5-2"])
+    assert exit_.value.code == 2 and "expected seeds like 0-129" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["plan", "--seed", "1", "--draws", "3"])  # one or the other
+    assert "not allowed with" in capsys.readouterr().err
+
+
+def test_a_pooled_run_never_appends_to_an_old_one_by_accident(tmp_path, capsys):
+    (tmp_path / "plans.jsonl").write_text('{"scenario": "flat_ground"}\n')
+    assert main(["plan", "--draws", "2", "--out", str(tmp_path), "-q"]) == 2
+    assert "pass --resume" in capsys.readouterr().err
+    assert (tmp_path / "plans.jsonl").read_text() == '{"scenario": "flat_ground"}\n'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plans.jsonl"]
 
 
 def test_scenarios_lists_the_builtins(capsys):

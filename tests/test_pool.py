@@ -1,21 +1,32 @@
-"""Plans searched together (``vfi_jax.pool.plan_many``: one posture call per round for all
-the plans' layers) equal the plans made alone (``planner.plan``): the same steps, moves,
-stances and counts, every array bit for bit, as the rows of a batched posture call do not
-depend on each other. flat_ground, whose compiled expand call the planner's tests share."""
+"""The pool (``vfi_jax.pool``): plans searched together equal the plans made alone (the
+same steps, moves, stances and counts, every array bit for bit, as the rows of a batched
+posture call depend neither on each other nor on the batch size), whatever the horizons and
+scenarios pooled; a plan that raises or times out ends alone, the others with their own
+results; slots are refilled from the queue; batch sizes are bucketed.
+
+The fast tier runs pools whose plans end before their first posture call (no expand call
+compiled); the integration tier pools flat_ground, whose batch of 8 the planner's tests
+compile too; the slow tier is the whole comparison of issue 35 (two scenarios × two
+horizons × three seeds in one pool)."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 import vfi_jax
+from vfi_jax import planner, pool
+from vfi_jax import scenario as scm
+from vfi_jax.api import jobs
 from vfi_jax.config.scenario import load_scenario
 from vfi_jax.planner import plan
-from vfi_jax.pool import _OwnClock, plan_many
+from vfi_jax.pool import Buckets, Job, PlanError, _OwnClock, plan_many, pooled
 from vfi_jax.search import Node, PlanStatus, searching
 
 COUNTS = ("status", "n_steps", "n_backups", "n_sidesteps", "n_posture_calls", "n_qp_solves", "n_layers", "seed",
-          "start_potential", "final_potential")
+          "horizon", "start_potential", "final_potential")
 
 
 @pytest.fixture(scope="module")
@@ -24,36 +35,116 @@ def flat_sc():
 
 
 def _same(pooled, alone):
+    assert isinstance(pooled, vfi_jax.Plan), pooled
     assert {k: pooled.meta[k] for k in COUNTS} == {k: alone.meta[k] for k in COUNTS}
     for name in vfi_jax.Plan.ARRAYS:
         np.testing.assert_array_equal(getattr(pooled, name), getattr(alone, name), err_msg=name)
 
 
-@pytest.mark.integration  # ~30 s; the pooled module's fast-tier share is the clock test below
-def test_pooled_plans_equal_the_plans_made_alone(flat_sc):
-    # ~35 s compiling the expand call (shared with test_planner's) and ~30 s more, most of it
-    # compiling plan assembly for new plan lengths (as for any plan), on 2 idle cores
-    seeds = [0, 1]
-    infos = []
-    # a call budget counts each plan's own calls: 6 a layer on flat ground, so 15 stop both before their 4th layer
-    pooled = plan_many(flat_sc, seeds, max_posture_calls=15, progress=infos.append)
-    for seed, p in zip(seeds, pooled):
-        _same(p, plan(flat_sc, seed, max_posture_calls=15))
-        assert p.status == PlanStatus.CALL_LIMIT and p.meta["n_posture_calls"] == 18 and p.meta["n_steps"] == 3
-    assert sorted(i["seed"] for i in infos) == sorted(seeds * 3)  # progress names each step's plan
-    assert plan_many(flat_sc, []) == []
+# --- the fast tier: no posture call ---------------------------------------------------------
+
+def test_buckets_are_few_fixed_sizes_that_hold_every_call():
+    b = Buckets(8, 1024, 2)
+    assert b.sizes == [8, 16, 32, 64, 128, 256, 512, 1024]
+    assert b.split(0) == [] and b.split(1) == [8] and b.split(9) == [16] and b.split(1024) == [1024]
+    assert b.split(2500) == [1024, 1024, 512]
+    g = Buckets(64, 1024, 4)
+    assert g.sizes == [64, 256, 1024] and g.split(300) == [1024] and g.split(1100) == [1024, 256]
+    for n in range(0, 3000, 37):  # every call has a lane, and no batch is bigger than needed
+        s = g.split(n)
+        assert sum(s) >= n and (not s or sum(s) - s[-1] < n)
+    for bad in ((8, 1000, 2), (0, 8, 2), (8, 64, 1), (16, 8, 2)):
+        with pytest.raises(ValueError, match="batch sizes"):
+            Buckets(*bad)
+
+
+def test_a_pool_isolates_plans_that_raise_and_refills_its_slots(flat_sc, monkeypatch):
+    """Five plans through one slot: one whose start raises (a start draw off the ground),
+    one whose search raises (its goal test), and three that time out before their first
+    layer (no posture call); each ends with its own result, in the order they end."""
+    quick = planner.settle(flat_sc, None, {"timeout_s": 0.0})
+    off = dataclasses.replace(quick, start_std_xy=1e3)  # every draw lands off the floor
+    goal_test = planner.goal_test
+
+    def failing_goal_test(sc):
+        if sc.name == "raises":
+            def goal(node):
+                raise RuntimeError("a goal test that fails")
+            return goal
+        return goal_test(sc)
+
+    monkeypatch.setattr(planner, "goal_test", failing_goal_test)
+    todo = [Job(quick, 0), Job(off, 1), Job(dataclasses.replace(quick, name="raises"), 2), Job(quick, 3),
+            Job(quick, 4)]
+    rounds = []
+    out = list(pooled(todo, slots=1, on_round=rounds.append))
+    assert sorted(i for i, _ in out) == [0, 1, 2, 3, 4]
+    got = dict(out)
+    for i in (0, 3, 4):
+        assert got[i].status == PlanStatus.TIMEOUT and got[i].meta["seed"] == i and got[i].meta["n_posture_calls"] == 0
+    assert isinstance(got[1], PlanError) and got[1].stage == "start" and "ConfigError" in got[1].error
+    assert isinstance(got[2], PlanError) and got[2].stage == "search" and "a goal test that fails" in got[2].error
+    assert got[2].meta["status"] == "ERROR" and not got[2].reached_goal and "Traceback" in got[2].traceback
+    assert rounds[-1].done == 5 and rounds[-1].active == 0 and all(r.calls == 0 for r in rounds)
+
+
+def test_pool_arguments_are_checked(flat_sc):
+    with pytest.raises(ValueError, match="slots"):
+        list(pooled([Job(flat_sc, 0)], slots=0))
     with pytest.raises(ValueError, match="horizon"):
-        plan_many(flat_sc, seeds, horizon=0)
+        plan_many(flat_sc, [0], horizon=0)
+    with pytest.raises(TypeError, match="Scenario"):
+        plan_many("flat_ground", [0])
+    with pytest.raises(TypeError, match="Jobs"):
+        plan_many([Job(flat_sc, 0)], horizon=2)
+    assert plan_many(flat_sc, []) == []
 
 
-@pytest.mark.integration  # two whole plans and three of no step, ~1 min on 2 idle cores
-def test_a_pooled_plan_to_the_goal_equals_the_plan_alone(flat):
-    sc, alone = flat
-    pooled = plan_many(sc, [0, 1])
-    _same(pooled[0], alone)
-    assert pooled[1].status == PlanStatus.REACHED_GOAL
-    # a timeout of nothing ends every plan before its first layer, as alone
-    assert [p.status for p in plan_many(sc, [0, 1, 2], timeout_s=0.0)] == [PlanStatus.TIMEOUT] * 3
+def test_jobs_are_scenarios_by_horizons_by_seeds(flat_sc):
+    todo = jobs(["flat_ground", flat_sc], seeds=[3, 1], horizons=[1, 2], max_posture_calls=7)
+    assert [(j.scenario.search.horizon, j.seed) for j in todo] == [(1, 3), (1, 1), (2, 3), (2, 1)] * 2
+    assert all(j.scenario.search.max_posture_calls == 7 for j in todo)
+    # the horizons of a scenario share its problem, so the pool solves their calls in one batch
+    assert len({id(j.scenario.problem) for j in todo[4:]}) == 1
+    assert jobs(flat_sc)[0].scenario.search.horizon == flat_sc.search.horizon
+
+
+def test_padding_gives_scenarios_of_one_parameter_set_one_shape():
+    names = ["flat_ground", "chimney_walking", "stepping_stones", "gap_crossing"]
+    scs = [load_scenario(n) for n in names]
+    padded = scm.pad_to_common(scs)
+    assert [p.name for p in padded] == names
+    # flat and chimney share posture parameters; stepping_stones and gap_crossing keep a larger balance margin
+    assert scm.shape(padded[0]) == scm.shape(padded[1]) == scm.shape(scs[1])
+    assert scm.shape(padded[2]) == scm.shape(padded[3]) == scm.Shape(12, 5, 8, 4, 2)
+    assert pool._compile_key(padded[0]) == pool._compile_key(padded[1]) != pool._compile_key(padded[2])
+    flat, big = padded[0], scs[1]
+    np.testing.assert_array_equal(np.asarray(flat.env.obstacle_mask).sum(), np.asarray(scs[0].env.obstacle_mask).sum())
+    assert np.asarray(flat.guide.n_feet_waypoints).tolist() == np.asarray(scs[0].guide.n_feet_waypoints).tolist()
+    assert scm.pad_to(scs[0], scm.shape(scs[0])) is scs[0]
+    with pytest.raises(ValueError, match="larger"):
+        scm.pad_to(big, scm.shape(scs[0]))
+
+
+def test_scenarios_padded_alike_are_stacked_and_each_row_gets_its_own_problem():
+    import jax
+
+    from vfi_jax import posture as pm
+
+    scs = [load_scenario(n) for n in ("flat_ground", "dead_end", "stepping_stones")]
+    assert pool._stacks(scs) == {}  # unpadded: no two share a compile key
+    padded = scm.pad_to_common(scs)
+    stacks = pool._stacks(padded + [planner.settle(padded[0], 2, {})])  # another horizon: the same problem
+    (stack,) = stacks.values()  # flat and dead_end; stepping_stones alone in its parameter set
+    assert list(stack.index.values()) == [0, 1] and set(stack.index) == {id(padded[0].problem), id(padded[1].problem)}
+    for sc in padded[:2]:
+        i = stack.index[id(sc.problem)]
+        row = jax.tree.map(lambda x, i=i: x[i], stack.problems)
+        assert jax.tree.structure(row) == jax.tree.structure(sc.problem)
+        for a, b in zip(jax.tree.leaves(row), jax.tree.leaves(sc.problem)):
+            np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="pad them alike"):
+        pm.stack_problems([scs[0].problem, scs[1].problem])
 
 
 def test_a_pooled_plans_clock_counts_its_own_machine_and_rounds():
@@ -68,3 +159,77 @@ def test_a_pooled_plans_clock_counts_its_own_machine_and_rounds():
     request[0].children = []
     trace = clock.resume(machine)
     assert trace.status == PlanStatus.DEAD_END and clock() > before + 10.0
+
+
+# --- the integration tier: flat_ground's batches of 8 ---------------------------------------
+
+@pytest.mark.integration  # ~1.5 min: the expand call at 8 (shared with test_planner's) and 16, short plans
+def test_pooled_plans_equal_the_plans_made_alone_and_a_failing_plan_ends_alone(flat_sc, monkeypatch):
+    """One pool: seeds 0 and 1 at horizon 1 and seed 0 at horizon 2, their calls in one batch
+    per round (of 8 or 16); a plan whose children cannot be attached (a failure after its
+    batched calls) and one with a timeout of nothing. The call budget counts each plan's own
+    calls: 6 a layer at horizon 1 on flat ground, so 15 stop it before its 4th layer."""
+    attach = planner.attach_children
+
+    def failing_attach(sc, nodes, pairs, res):
+        if sc.name == "breaks":
+            raise FloatingPointError("children of the broken plan")
+        attach(sc, nodes, pairs, res)
+
+    monkeypatch.setattr(planner, "attach_children", failing_attach)
+    todo = jobs(flat_sc, [0, 1], [1, 2], max_posture_calls=15)[:3]
+    broken = dataclasses.replace(todo[0].scenario, name="breaks")
+    todo += [Job(broken, 1), Job(planner.settle(flat_sc, None, {"timeout_s": 0.0}), 2)]
+    infos, rounds = [], []
+    got = plan_many(todo, progress=infos.append, sizes=Buckets(8, 16, 2), on_round=rounds.append)
+    assert isinstance(got[3], PlanError) and got[3].stage == "expand" and "broken plan" in got[3].error
+    assert got[4].status == PlanStatus.TIMEOUT
+    monkeypatch.setattr(planner, "attach_children", attach)
+    for job, p in zip(todo[:3], got):
+        _same(p, plan(job.scenario, job.seed))
+        assert p.status == PlanStatus.CALL_LIMIT and p.meta["pool_share_s"] > 0
+    assert [p.meta["n_steps"] for p in got[:2]] == [3, 3]
+    assert sorted(i["seed"] for i in infos if i["step"] == 1) == [0, 0, 1]  # progress names each step's plan
+    assert rounds[0].calls == 24 and rounds[0].padded == 24 and rounds[0].batches == 2  # 16 + 8
+
+
+@pytest.mark.integration  # two whole plans and three of no step, ~1 min on 2 idle cores
+def test_a_pooled_plan_to_the_goal_equals_the_plan_alone(flat):
+    sc, alone = flat
+    pooled_plans = plan_many(sc, [0, 1])
+    _same(pooled_plans[0], alone)
+    assert pooled_plans[1].status == PlanStatus.REACHED_GOAL
+    # a timeout of nothing ends every plan before its first layer, as alone
+    assert [p.status for p in plan_many(sc, [0, 1, 2], timeout_s=0.0)] == [PlanStatus.TIMEOUT] * 3
+
+
+# --- the slow tier: issue 35's comparisons ----------------------------------------------------
+
+@pytest.mark.slow  # ~6 min on 2 cores: the mixed expand call and the padded one to compile
+def test_a_mixed_pool_of_padded_scenarios_makes_the_padded_plans_made_alone():
+    """flat_ground and dead_end padded alike, their calls in shared batches (each row with its
+    own problem): the plans take the steps and stances of the padded scenarios planned alone.
+    Batched problems compile to another program than one shared problem, so the positions
+    agree to round-off, not bit for bit."""
+    todo = jobs(["flat_ground", "dead_end"], [0, 1], 1, pad=True, max_posture_calls=40)
+    rounds = []
+    got = plan_many(todo, sizes=Buckets(8, 32, 2), on_round=rounds.append)
+    assert rounds[0].batches == 1  # both scenarios' first layers in one batch
+    for job, p in zip(todo, got):
+        alone = plan(job.scenario, job.seed)
+        assert {k: p.meta[k] for k in COUNTS if k != "n_qp_solves"} == pytest.approx(
+            {k: alone.meta[k] for k in COUNTS if k != "n_qp_solves"}, abs=1e-9, rel=1e-9)
+        for name in ("move", "foot_of_interest", "surface_of_interest", "stance_surface", "stance_in_contact"):
+            np.testing.assert_array_equal(getattr(p, name), getattr(alone, name), err_msg=name)
+        for name in ("stance_points", "witness_q", "q"):
+            np.testing.assert_allclose(getattr(p, name), getattr(alone, name), atol=1e-6, err_msg=name)
+
+
+@pytest.mark.slow  # ~25 min on 2 cores: new batch sizes to compile and twelve plans twice
+def test_a_mixed_pool_of_scenarios_and_horizons_equals_the_plans_made_alone():
+    """Three seeds of flat_ground and of stepping_stones at horizons 1 and 2, all in one
+    pool, against each planned alone: the same steps, stances and statuses, every array bit
+    for bit (so positions within 1e-9). A call budget of 200 keeps horizon 2 to a few layers."""
+    todo = jobs(["flat_ground", "stepping_stones"], [0, 1, 2], [1, 2], max_posture_calls=200)
+    for job, p in zip(todo, plan_many(todo, sizes=Buckets(8, 256, 2))):
+        _same(p, plan(job.scenario, job.seed))

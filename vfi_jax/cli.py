@@ -249,7 +249,8 @@ def _plan_pooled(args: argparse.Namespace) -> int:
     jsonl = out / "plans.jsonl"
     if jsonl.exists() and not args.resume:
         raise OSError(f"{jsonl} exists: pass --resume to go on with its run, or choose another --out")
-    todo = jobs(args.scenario, args.seeds if args.seeds is not None else [args.seed], args.horizon, **_budgets(args))
+    todo = jobs(args.scenario, args.seeds if args.seeds is not None else [args.seed], args.horizon, pad=args.pad,
+                **_budgets(args))
     have = done(jsonl) if args.resume else set()
     todo = [j for j in todo if (j.scenario.name, j.scenario.search.horizon, j.seed, args.label) not in have]
     extra = None
@@ -316,6 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--figures", action="store_true", help="draw plan.png of every plan (many plans)")
     p.add_argument("--resume", action="store_true",
                    help="go on with the run in --out: skip the plans its plans.jsonl holds (many plans)")
+    p.add_argument("--pad", action="store_true",
+                   help="pad the scenarios to common shapes, so that their calls share batches and compiles "
+                        "(many plans; larger QPs, plans that differ by round-off: docs/pool.md)")
     p.add_argument("--label", default="", help="label of the run, in each plans.jsonl line (many plans)")
     p.add_argument("--slots", type=int, default=256, help="plans searched at once (many plans; default 256)")
     p.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",

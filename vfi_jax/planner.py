@@ -174,28 +174,40 @@ def _stack_stances(stances: list) -> pm.Stance:
 _COMPILED: dict = {}
 
 
-def _compiled_expand(problem, batch, example):
-    """AOT-compiled ``posture.expand`` for this problem's shapes and a batch size (cached
-    across plans in the process); returns (function, compile seconds)."""
-    leaves = jax.tree.leaves(problem)
-    key = (jax.tree.structure(problem), tuple((l.shape, l.dtype) for l in leaves), batch)
+def _compiled_expand(problem, batch, example, mixed: bool = False):
+    """AOT-compiled ``posture.expand`` (``mixed``: ``posture.expand_mixed_jit``, ``problem``
+    stacked) for this problem's shapes and a batch size (cached across plans in the
+    process); returns (function, compile seconds)."""
+    key = _expand_key(problem, batch, mixed)
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     t = time.perf_counter()
-    fn = pm.expand_jit.lower(problem, *example).compile()
+    fn = (pm.expand_mixed_jit if mixed else pm.expand_jit).lower(problem, *example).compile()
     _COMPILED[key] = fn
     return fn, time.perf_counter() - t
 
 
-def compile_expand(sc: scm.Scenario, batch: int) -> float:
+def _expand_key(problem, batch: int, mixed: bool):
+    leaves = jax.tree.leaves(problem)
+    return jax.tree.structure(problem), tuple((l.shape, l.dtype) for l in leaves), batch, mixed
+
+
+def is_compiled(sc: scm.Scenario, batch: int, stacked: pm.Problem | None = None) -> bool:
+    """Whether :func:`compile_expand` with these arguments has nothing left to do."""
+    return _expand_key(sc.problem if stacked is None else stacked, batch, stacked is not None) in _COMPILED
+
+
+def compile_expand(sc: scm.Scenario, batch: int, stacked: pm.Problem | None = None) -> float:
     """Compile (and cache, as :func:`expand_layer` does) the expand call of ``sc``'s problem
-    for batches of ``batch`` calls, ahead of planning. Returns the compile time (s; 0 if it
-    was compiled already). Safe to call from several threads: the compiles run in parallel
-    where the backend releases Python's lock while compiling, as XLA's does."""
+    (or, given ``stacked``, the mixed expand call of those problems, ``sc`` one of them) for
+    batches of ``batch`` calls, ahead of planning. Returns the compile time (s; 0 if it was
+    compiled already)."""
     q = scm.start_configuration(sc, None)
     st = _stance_np(scm.start_stance(sc, q))
     args = (jnp.asarray(np.repeat(q[None], batch, 0)), _stack_stances([st] * batch), jnp.zeros(batch, jnp.int32),
             jnp.zeros(batch, jnp.int32))
+    if stacked is not None:
+        return _compiled_expand(stacked, batch, (jnp.zeros(batch, jnp.int32), *args), mixed=True)[1]
     return _compiled_expand(sc.problem, batch, args)[1]
 
 
@@ -210,7 +222,7 @@ class Counters:
 
 def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: Counters | None = None,
                  deadline: float = float("inf"), clock: Callable[[], float] = time.perf_counter,
-                 batch: int | None = None):
+                 batch: int | None = None, mixed: tuple | None = None):
     """Solve posture calls (parent, foot, surface) of one layer in fixed-size batches.
 
     Args: q (P, 25) parent witness postures; ``stances`` P dicts of stance arrays;
@@ -220,6 +232,8 @@ def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: Coun
     stopped the layer (the calls made are still counted). Batches are padded to ``batch``
     calls (default ``search.batch_size``) with copies of the first call, so one compiled
     function serves every layer; a row's result does not depend on the batch size.
+    ``mixed`` = (stacked problems, ``which`` (len(pairs),) int): the calls belong to several
+    problems of ``sc``'s shape (``posture.expand_mixed_jit``), ``which`` naming each one's.
     """
     B = batch or sc.search.batch_size
     n = len(pairs)
@@ -229,14 +243,19 @@ def expand_layer(sc: scm.Scenario, q, stances: list, pairs: list, counters: Coun
     surf = np.array([p[2] for p in pairs] + [pairs[0][2]] * n_pad, np.int32)
     qs = np.asarray(q)[idx]
     st = [stances[i] for i in idx]
+    problem = sc.problem if mixed is None else mixed[0]
+    if mixed is not None:
+        which = np.concatenate([np.asarray(mixed[1], np.int32), np.full(n_pad, mixed[1][0], np.int32)])
     outs = []
     for k in range(0, n + n_pad, B):
         if k > 0 and clock() > deadline:
             return None
-        args = (jnp.asarray(qs[k:k + B]), _stack_stances(st[k:k + B]), jnp.asarray(feet[k:k + B]),
-                jnp.asarray(surf[k:k + B]))
-        fn, c = _compiled_expand(sc.problem, B, args)
-        out = jax.tree.map(np.asarray, fn(sc.problem, *args))
+        args: tuple = (jnp.asarray(qs[k:k + B]), _stack_stances(st[k:k + B]), jnp.asarray(feet[k:k + B]),
+                       jnp.asarray(surf[k:k + B]))
+        if mixed is not None:
+            args = (jnp.asarray(which[k:k + B]), *args)
+        fn, c = _compiled_expand(problem, B, args, mixed is not None)
+        out = jax.tree.map(np.asarray, fn(problem, *args))
         outs.append(out)
         if counters is not None:
             counters.compile_s += c

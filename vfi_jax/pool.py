@@ -47,6 +47,7 @@ import jax
 import numpy as np
 
 from vfi_jax import planner
+from vfi_jax import posture as pm
 from vfi_jax import scenario as scm
 from vfi_jax.plan import Plan
 from vfi_jax.search import SearchTrace, advance, searching
@@ -199,6 +200,8 @@ def pooled(jobs: Iterable[Job], slots: int = SLOTS, sizes: Buckets | None = None
     if slots < 1:
         raise ValueError(f"slots: expected ≥ 1, got {slots}")
     sizes = sizes or Buckets()
+    jobs = list(jobs)
+    stacks = _stacks([j.scenario for j in jobs])
     queue = deque(enumerate(jobs))
     active: list[_Active] = []
     done = 0
@@ -212,7 +215,7 @@ def pooled(jobs: Iterable[Job], slots: int = SLOTS, sizes: Buckets | None = None
             else:
                 finished.append((index, slot))
         t = time.perf_counter()
-        calls, batches, compile_s, posture_s, failed = _round(active, sizes)
+        calls, batches, compile_s, posture_s, failed = _round(active, sizes, stacks)
         took = time.perf_counter() - t
         planned = len(active)
         still = []
@@ -268,6 +271,25 @@ def _resume(a: _Active) -> _Active | Plan | PlanError:
     return plan
 
 
+@dataclass(frozen=True)
+class _Stack:
+    """The problems of several scenarios of one compile key, stacked (``posture.stack_problems``)
+    so that their calls share batches, and each problem's index in it (by ``id``)."""
+
+    problems: object
+    index: dict
+
+
+def _stacks(scenarios: list[scm.Scenario]) -> dict:
+    """The :class:`_Stack` of every compile key that several distinct problems of ``scenarios``
+    share (scenarios padded alike): their calls go in one batch, each row with its problem."""
+    by_key: dict = {}
+    for sc in scenarios:
+        by_key.setdefault(_compile_key(sc), {})[id(sc.problem)] = sc.problem
+    return {k: _Stack(pm.stack_problems(list(ps.values())), {i: n for n, i in enumerate(ps)})
+            for k, ps in by_key.items() if len(ps) > 1}
+
+
 def _compile_key(sc: scm.Scenario):
     """Plans whose scenarios have equal keys can share one compiled expand call: the
     problem's structure (the static posture parameters in it), shapes and dtypes."""
@@ -275,13 +297,14 @@ def _compile_key(sc: scm.Scenario):
     return tree, tuple((leaf.shape, leaf.dtype) for leaf in leaves)
 
 
-def _round(active: list[_Active], sizes: Buckets) -> tuple[int, list[int], float, float, dict]:
-    """Expand every active plan's request, setting its nodes' children: the calls of the plans of
-    one scenario in one batched call (:func:`_solve`). Counts each plan's calls, QP solves and
-    the round's compile time in its counters. Returns (calls made, the sizes of the batches,
+def _round(active: list[_Active], sizes: Buckets, stacks: dict) -> tuple[int, list[int], float, float, dict]:
+    """Expand every active plan's request, setting its nodes' children: the calls of the plans
+    of one scenario, or of the scenarios of one of ``stacks``, in one batched call
+    (:func:`_solve`). Counts each plan's calls, QP solves and the round's compile time in
+    its counters. Returns (calls made, the sizes of the batches,
     compile time s, time in the batched calls s, the plans that failed: index → error)."""
     failed: dict[int, PlanError] = {}
-    groups: dict[int, list[tuple[_Active, list]]] = {}
+    groups: dict[tuple[str, object], list[tuple[_Active, list]]] = {}
     for a in active:
         try:
             pairs = planner.layer_pairs(a.job.scenario, a.request)
@@ -292,19 +315,23 @@ def _round(active: list[_Active], sizes: Buckets) -> tuple[int, list[int], float
             for n in a.request:
                 n.children = []
             continue
-        groups.setdefault(id(a.job.scenario.problem), []).append((a, pairs))  # horizons of a scenario too
+        key = _compile_key(a.job.scenario) if stacks else None
+        # one group per stack, else per problem (a scenario's horizons share it)
+        groups.setdefault(("stack", key) if key in stacks else ("problem", id(a.job.scenario.problem)),
+                          []).append((a, pairs))
     calls, compile_s, posture_s, batches = 0, 0.0, 0.0, []
-    for members in groups.values():
+    for (kind, key), members in groups.items():
+        stack = stacks[key] if kind == "stack" else None
         spent = planner.Counters()
         t = time.perf_counter()
         try:
-            shares = _solve(members, spent, sizes)
+            shares = _solve(members, spent, sizes, stack)
             posture_s += time.perf_counter() - t - spent.compile_s
         except Exception:  # noqa: BLE001 — find the plans whose calls fail: each share on its own
             shares = []
             for m in members:
                 try:
-                    shares += _solve([m], spent, sizes)
+                    shares += _solve([m], spent, sizes, stack)
                 except Exception as err:  # noqa: BLE001
                     failed[m[0].index] = _error(m[0].job, "expand", err)
                     shares.append(None)
@@ -329,9 +356,11 @@ def _round(active: list[_Active], sizes: Buckets) -> tuple[int, list[int], float
     return calls, batches, compile_s, posture_s, failed
 
 
-def _solve(members: list[tuple[_Active, list]], spent: planner.Counters, sizes: Buckets) -> list:
-    """The posture calls of ``members`` (plans of one scenario, each with its request's
-    pairs) in batches of ``sizes``: each member's share of the results."""
+def _solve(members: list[tuple[_Active, list]], spent: planner.Counters, sizes: Buckets,
+           stack: _Stack | None = None) -> list:
+    """The posture calls of ``members`` (plans of one scenario, or of the scenarios of
+    ``stack``, each with its request's pairs) in batches of ``sizes``: each member's share of
+    the results."""
     sc = members[0][0].job.scenario
     nodes: list = []
     pairs: list[tuple[int, int, int]] = []
@@ -343,9 +372,12 @@ def _solve(members: list[tuple[_Active, list]], spent: planner.Counters, sizes: 
     q = np.stack([n.data.q for n in nodes])
     stances = [n.data.stance for n in nodes]
     outs, at = [], 0
+    which = np.concatenate([np.full(len(own), stack.index[id(a.job.scenario.problem)] if stack else 0, np.int32)
+                            for a, own in members])
     for b in sizes.split(len(pairs)):
         chunk = pairs[at:at + b]
-        outs.append(planner.expand_layer(sc, q, stances, chunk, spent, batch=b))
+        mixed = None if stack is None else (stack.problems, which[at:at + b])
+        outs.append(planner.expand_layer(sc, q, stances, chunk, spent, batch=b, mixed=mixed))
         at += b
     res = jax.tree.map(lambda *x: np.concatenate(x), *outs)
     return [jax.tree.map(lambda x, a=a, b=b: x[a:b], res) for a, b in spans]
@@ -361,8 +393,12 @@ def precompile(scenarios: Iterable[scm.Scenario], sizes: Buckets | None = None,
     (default: one per compile, at most the CPU cores) compile into the cache side by side and
     this process then loads each from it. Without the cache, one after another here.
     Returns the wall time (s)."""
-    distinct = list({_compile_key(sc): sc for sc in scenarios}.values())  # one compile serves equal keys
-    tasks = [(sc, b) for sc in distinct for b in (sizes or Buckets()).sizes]
+    scenarios = list(scenarios)
+    stacks = _stacks(scenarios)
+    distinct = {_compile_key(sc): sc for sc in scenarios}  # one compile serves equal keys
+    tasks = [(sc, b, stacks[k].problems if k in stacks else None) for k, sc in distinct.items()
+             for b in (sizes or Buckets()).sizes]
+    tasks = [t for t in tasks if not planner.is_compiled(*t)]  # compiled in this process already
     t = time.perf_counter()
     cache = getattr(jax.config, "jax_compilation_cache_dir", None)
     if cache and len(tasks) > 1 and processes != 1:
@@ -373,14 +409,14 @@ def precompile(scenarios: Iterable[scm.Scenario], sizes: Buckets | None = None,
         workers = min(len(tasks), processes or os.cpu_count() or 1)
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
             list(ex.map(_compile_in_child, tasks, [cache] * len(tasks)))
-    for sc, b in tasks:
-        planner.compile_expand(sc, b)
+    for task in tasks:
+        planner.compile_expand(*task)
     return time.perf_counter() - t
 
 
-def _compile_in_child(task: tuple[scm.Scenario, int], cache_dir: str) -> float:
-    """:func:`precompile`'s child: compile ``task`` (a scenario, a batch size) into the
-    persistent cache ``cache_dir``."""
+def _compile_in_child(task: tuple, cache_dir: str) -> float:
+    """:func:`precompile`'s child: compile ``task`` (a scenario, a batch size, the stacked
+    problems or None) into the persistent cache ``cache_dir``."""
     import vfi_jax  # noqa: F401  — float64 and the CPU devices, as in the parent
 
     jax.config.update("jax_compilation_cache_dir", cache_dir)

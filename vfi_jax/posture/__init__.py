@@ -21,7 +21,14 @@ Its parameters come from ``configs/planner/*.yaml`` through ``vfi_jax.config.pla
 (``load_posture_params``).
 """
 
-from vfi_jax.posture.generator import expand, expand_jit, generate_posture, generate_posture_jit
+from vfi_jax.posture.generator import (
+    expand,
+    expand_jit,
+    expand_mixed_jit,
+    generate_posture,
+    generate_posture_jit,
+    stack_problems,
+)
 from vfi_jax.posture.rows import ROW_GROUPS, configuration_limits, constraint_margins
 from vfi_jax.posture.types import (
     LIFT,
@@ -50,6 +57,8 @@ __all__ = [
     "constraint_margins",
     "expand",
     "expand_jit",
+    "expand_mixed_jit",
     "generate_posture",
     "generate_posture_jit",
+    "stack_problems",
 ]

@@ -244,4 +244,26 @@ def expand_jit(problem, q, stance, feet, surfaces, devices="auto"):
     return spread(calls, (problem, q, stance, feet, surfaces), (False, True, True, True, True), devices)
 
 
+@functools.partial(jax.jit, static_argnames="devices")
+def expand_mixed_jit(problems, which, q, stance, feet, surfaces, devices="auto"):
+    """``expand`` over the rows of several problems of one shape and parameters (several
+    scenarios padded alike, ``vfi_jax.scenario.pad_to_common``): ``problems`` a Problem
+    whose array leaves have a leading axis S (:func:`stack_problems`), ``which`` (B,) int the
+    problem of each row; the other arguments and the result as ``expand``'s."""
+    calls = jax.vmap(generate_posture, in_axes=(0, 0, 0, 0, 0))
+    rows = jax.tree.map(lambda x: x[which], problems)
+    return spread(calls, (rows, q, stance, feet, surfaces), (True,) * 5, devices)
+
+
+def stack_problems(problems) -> Problem:
+    """S problems of one shape and parameters → one Problem whose array leaves have a
+    leading axis S (:func:`expand_mixed_jit`). Raises ``ValueError`` where they differ in
+    structure (parameters, waypoint counts) or shapes."""
+    problems = list(problems)
+    if len({jax.tree.structure(p) for p in problems}) != 1 or len(
+            {tuple(leaf.shape for leaf in jax.tree.leaves(p)) for p in problems}) != 1:
+        raise ValueError("stack_problems: the problems differ in parameters or shapes (pad them alike first)")
+    return jax.tree.map(lambda *x: jnp.stack(x), *problems)
+
+
 generate_posture_jit = jax.jit(generate_posture)  # one call, jitted (README's example)
