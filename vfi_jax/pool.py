@@ -417,8 +417,7 @@ def precompile(scenarios: Iterable[scm.Scenario], sizes: Buckets | None = None,
 def _compile_in_child(task: tuple, cache_dir: str) -> float:
     """:func:`precompile`'s child: compile ``task`` (a scenario, a batch size, the stacked
     problems or None) into the persistent cache ``cache_dir``."""
-    import vfi_jax  # noqa: F401  — float64 and the CPU devices, as in the parent
-
+    # (importing this module ran the package's __init__: float64 and the CPU devices, as in the parent)
     jax.config.update("jax_compilation_cache_dir", cache_dir)
     return planner.compile_expand(*task)
 
