@@ -210,8 +210,8 @@ def test_the_timeout_does_not_count_compile_time(flat, monkeypatch):
     sc = flat[0]
     real = pl._compiled_expand
 
-    def slow(problem, batch, example):
-        fn, c = real(problem, batch, example)
+    def slow(problem, batch, example, mixed=False):
+        fn, c = real(problem, batch, example, mixed)
         time.sleep(6.0)
         return fn, c + 6.0
 
