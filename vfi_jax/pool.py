@@ -28,10 +28,14 @@ raises, each plan's share of it is solved again on its own, so only the plans wh
 fail are lost. :func:`pooled` yields every plan as it ends, so a caller can write it at
 once (:mod:`vfi_jax.runs`) and an interrupted pool loses only the plans in flight.
 
-Several scenarios in one pool: plans whose scenarios have equal compiled shapes (and equal
-posture parameters, which are compiled in) share the compiled expand call but not its
-batches; :func:`vfi_jax.scenario.pad_to_common` pads the environments and guides of several
-scenarios to one shape, so that a mixed experiment compiles once per parameter set.
+Several scenarios in one pool. A batch shares one problem, so the calls of different
+scenarios go in batches of their own. Scenarios padded alike
+(:func:`vfi_jax.scenario.pad_to_common`: equal shapes and posture parameters, which are
+compiled in) are stacked instead, and their calls share batches, each row gathering its own
+problem (:func:`vfi_jax.posture.expand_mixed_jit`), so a mixed experiment fills its batches
+as one scenario would and compiles once per parameter set. The batched problem compiles to
+another program, so such plans equal the padded scenarios' plans made alone to round-off,
+not bit for bit.
 """
 
 from __future__ import annotations
