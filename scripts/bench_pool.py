@@ -54,7 +54,7 @@ def _pooled(todo, a) -> dict:
                   f"lanes), {r.seconds:.2f} s (compile {r.compile_s:.1f}, calls {r.posture_s:.2f}), "
                   f"done {r.done}, queued {r.queued}", flush=True)
 
-    plans = pool.plan_many(todo, slots=a.slots, sizes=a.batches, on_round=on_round)
+    plans = pool.plan_many(todo, slots=a.slots, sizes=a.batches, on_round=on_round, mix=a.pad)
     wall = time.perf_counter() - t
     compile_s = sum(r.compile_s for r in rounds)
     calls = sum(r.calls for r in rounds)
@@ -119,7 +119,7 @@ def main():
     for k in a.horizons:
         for n in a.draws:
             todo = jobs(scenarios, range(n), k, pad=a.pad, **overrides)
-            warm = pool.precompile([j.scenario for j in todo], a.batches) if a.precompile else 0.0
+            warm = pool.precompile([j.scenario for j in todo], a.batches, mix=a.pad) if a.precompile else 0.0
             if a.precompile:
                 print(f"   precompiled {len(a.batches.sizes)} sizes in {warm:.0f} s", flush=True)
             pooled = dict(_pooled(todo, a), precompile_s=warm)

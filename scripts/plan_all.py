@@ -69,7 +69,7 @@ def main():
                     help="per-plan posture-call budget (CALL_LIMIT): unlike --timeout it does not depend on "
                          "the machine's load; default: the scenario's (none)")
     ap.add_argument("--batch-size", type=int, default=None,
-                    help="posture calls per compiled expand (default: the scenario's)")
+                    help="one batch size for the pool, --batches B,B,2 (default: --batches)")
     ap.add_argument("--deepening", type=int, default=None,
                     help="layers searched beyond the horizon where it finds no progress (default: the scenario's)")
     ap.add_argument("--target", choices=SEARCH_TARGETS, default=None,
@@ -83,13 +83,14 @@ def main():
     ap.add_argument("--out", default="benchmarks/plan_all_cpu.json")
     ap.add_argument("--jsonl", default=None, help="append one JSON line per finished plan to this file")
     ap.add_argument("--label", default="", help="label of this experiment arm, stored in each JSONL line")
-    a = ap.parse_args()
     ap.add_argument("--pad", action="store_true", help="pad the scenarios alike: shared batches (docs/pool.md)")
     ap.add_argument("--slots", type=int, default=pool.SLOTS, help="plans searched at once (vfi_jax.pool)")
     ap.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
                     help="the pool's batch sizes (vfi-jax plan --batches)")
     a = ap.parse_args()
     names = a.scenarios or builtin_scenarios()
+    if a.batch_size is not None:
+        a.batches = batch_sizes(f"{a.batch_size},{a.batch_size},2")
     overrides = {key: value for key, value in (("timeout_s", a.timeout), ("batch_size", a.batch_size),
                                                ("max_posture_calls", a.max_calls), ("deepening", a.deepening),
                                                ("target", a.target), ("balance_weight", a.balance_weight))
@@ -102,7 +103,7 @@ def main():
     rows = []
     print(f"{'scenario':18s} {'k':>2s} {'seed':>4s} {'status':13s} {'steps':>5s} {'changes':>7s} "
           f"{'plan s':>7s} {'compile s':>9s} {'calls':>6s} {'QPs':>8s}")
-    for _, p in pool.pooled(todo, slots=a.slots, sizes=a.batches):  # each plan as it ends
+    for _, p in pool.pooled(todo, slots=a.slots, sizes=a.batches, mix=a.pad):  # each plan as it ends
         row = writer.write(p) if writer else record(p, a.label)
         if not writer and a.plans_dir and isinstance(p, Plan):
             save_plan(p, Path(a.plans_dir) / plan_name(p.meta))

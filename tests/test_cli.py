@@ -129,6 +129,21 @@ def test_seeds_draws_and_batch_sizes_are_parsed_or_refused(capsys):
     assert "not allowed with" in capsys.readouterr().err
 
 
+def test_pooled_bad_arguments_exit_2_and_write_nothing(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["plan", "flat_ground", "flat_ground", "--out", str(out), "-q"]) == 2  # two plans, one record
+    assert "share a record: flat_ground (horizon 1, seed 0)" in capsys.readouterr().err and not out.exists()
+    with pytest.raises(SystemExit) as exit_:
+        main(["plan", "--draws", "2", "--slots", "0", "--out", str(out)])
+    assert exit_.value.code == 2 and "≥ 1" in capsys.readouterr().err and not out.exists()
+    out.mkdir()
+    (out / "plans.jsonl").write_text("not json\n")
+    assert main(["plan", "--draws", "2", "--out", str(out), "--resume", "-q"]) == 2
+    assert "cannot resume" in capsys.readouterr().err
+    assert (out / "plans.jsonl").read_text() == "not json\n"
+    assert sorted(p.name for p in out.iterdir()) == ["plans.jsonl"]
+
+
 def test_a_pooled_run_never_appends_to_an_old_one_by_accident(tmp_path, capsys):
     (tmp_path / "plans.jsonl").write_text('{"scenario": "flat_ground"}\n')
     assert main(["plan", "--draws", "2", "--out", str(tmp_path), "-q"]) == 2

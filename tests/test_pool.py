@@ -88,6 +88,17 @@ def test_a_pool_isolates_plans_that_raise_and_refills_its_slots(flat_sc, monkeyp
     assert rounds[-1].done == 5 and rounds[-1].active == 0 and all(r.calls == 0 for r in rounds)
 
 
+def test_slots_hold_at_most_their_plans_and_are_refilled_in_order(flat_sc, monkeypatch):
+    """Five plans through two slots, each needing one round (its root has no calls, so it ends
+    DEAD_END after it): rounds of 2, 2 and 1 plans, the queue taken in order."""
+    monkeypatch.setattr(planner, "layer_pairs", lambda sc, nodes: [])
+    rounds = []
+    out = list(pooled([Job(flat_sc, s) for s in range(5)], slots=2, on_round=rounds.append))
+    assert [i for i, _ in out] == [0, 1, 2, 3, 4]
+    assert all(p.status == PlanStatus.DEAD_END and p.meta["n_layers"] == 1 for _, p in out)
+    assert [(r.planned, r.done, r.queued) for r in rounds] == [(2, 2, 3), (2, 4, 1), (1, 5, 0)]
+
+
 def test_pool_arguments_are_checked(flat_sc):
     with pytest.raises(ValueError, match="slots"):
         list(pooled([Job(flat_sc, 0)], slots=0))
@@ -191,6 +202,9 @@ def test_pooled_plans_equal_the_plans_made_alone_and_a_failing_plan_ends_alone(f
     assert [p.meta["n_steps"] for p in got[:2]] == [3, 3]
     assert sorted(i["seed"] for i in infos if i["step"] == 1) == [0, 0, 1]  # progress names each step's plan
     assert rounds[0].calls == 24 and rounds[0].padded == 24 and rounds[0].batches == 2  # 16 + 8
+    # what the pool compiled is what precompile would: nothing is left to compile
+    assert all(planner.is_compiled(flat_sc, b) for b in (8, 16)) and not planner.is_compiled(flat_sc, 32)
+    assert pool.precompile([flat_sc], Buckets(8, 16, 2)) < 1.0
 
 
 @pytest.mark.integration  # two whole plans and three of no step, ~1 min on 2 idle cores
@@ -213,7 +227,7 @@ def test_a_mixed_pool_of_padded_scenarios_makes_the_padded_plans_made_alone():
     agree to round-off, not bit for bit."""
     todo = jobs(["flat_ground", "dead_end"], [0, 1], 1, pad=True, max_posture_calls=40)
     rounds = []
-    got = plan_many(todo, sizes=Buckets(8, 32, 2), on_round=rounds.append)
+    got = plan_many(todo, sizes=Buckets(8, 32, 2), on_round=rounds.append, mix=True)
     assert rounds[0].batches == 1  # both scenarios' first layers in one batch
     for job, p in zip(todo, got):
         alone = plan(job.scenario, job.seed)

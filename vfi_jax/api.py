@@ -43,15 +43,17 @@ def jobs(scenarios=DEFAULT_SCENARIO, seeds=(0,), horizons=None, pad: bool = Fals
 
 
 def plan_many(scenarios=DEFAULT_SCENARIO, seeds=(0,), horizons=None, progress=None, slots: int = pool.SLOTS,
-              sizes: pool.Buckets | None = None, **overrides) -> list[Plan | PlanError]:
+              sizes: pool.Buckets | None = None, pad: bool = False, **overrides) -> list[Plan | PlanError]:
     """Plan every scenario × horizon × seed of :func:`jobs`, all searches together in one
     pool (:mod:`vfi_jax.pool`: at most ``slots`` at once, posture calls in batches of
     ``sizes``). Returns the plans in the order of :func:`jobs`: each a
     :class:`~vfi_jax.plan.Plan`, the plan :func:`plan` makes alone, or a
     :class:`~vfi_jax.pool.PlanError` where planning raised (the others go on).
     ``progress(info)`` is called after every executed step of any plan (``info["seed"]``
-    and ``info["scenario"]`` name it). To write each plan as it ends, drive
+    and ``info["scenario"]`` name it). With ``pad``, the scenarios are padded alike and share
+    batches (:func:`vfi_jax.scenario.pad_to_common`; such plans equal the padded scenarios'
+    plans made alone to round-off). To write each plan as it ends, drive
     :func:`vfi_jax.pool.pooled` with a :class:`vfi_jax.runs.RunWriter` (as ``vfi-jax plan
     --seeds`` does)."""
-    return pool.plan_many(jobs(scenarios, seeds, horizons, **overrides), progress=progress, slots=slots,
-                          sizes=sizes)
+    return pool.plan_many(jobs(scenarios, seeds, horizons, pad=pad, **overrides), progress=progress, slots=slots,
+                          sizes=sizes, mix=pad)

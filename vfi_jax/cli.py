@@ -236,9 +236,27 @@ class _PoolProgress:
             self.bar.close()
 
 
+def _figure(plan, sc, path) -> None:
+    """plan.png of a pooled plan; a figure that fails is reported, and the plan kept without it."""
+    from vfi_jax.plot import plot_plan
+
+    try:
+        plot_plan(plan, sc, path)
+    except Exception as err:  # noqa: BLE001 — a figure is not worth a run
+        print(f"vfi-jax: warning: no plan.png for {plan.meta['scenario']} seed {plan.meta['seed']}: {err}",
+              file=sys.stderr)
+
+
+def _positive(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 1, got {text!r}")
+    return int(text)
+
+
 def _plan_pooled(args: argparse.Namespace) -> int:
     """``vfi-jax plan`` of several scenarios or seeds: one pool (vfi_jax.pool), each plan
-    written as it ends (vfi_jax.runs): ``<out>/plans.jsonl`` and ``<out>/<scenario>-h<k>-s<seed>/``."""
+    written as it ends (vfi_jax.runs): ``<out>/plans.jsonl`` and ``<out>/[<label>/]<scenario>-h<k>-s<seed>/``.
+    Plans recorded before (``--resume``), errors included, are not made again."""
     import time
 
     from vfi_jax.api import jobs
@@ -251,19 +269,24 @@ def _plan_pooled(args: argparse.Namespace) -> int:
         raise OSError(f"{jsonl} exists: pass --resume to go on with its run, or choose another --out")
     todo = jobs(args.scenario, args.seeds if args.seeds is not None else [args.seed], args.horizon, pad=args.pad,
                 **_budgets(args))
+    keys = [(j.scenario.name, j.scenario.search.horizon, j.seed, args.label) for j in todo]
+    if len(set(keys)) != len(keys):
+        twice = sorted({f"{k[0]} (horizon {k[1]}, seed {k[2]})" for k in keys if keys.count(k) > 1})
+        print(f"vfi-jax: error: two plans of one name, horizon and seed would share a record: {', '.join(twice)} "
+              "(give each scenario file its own name)", file=sys.stderr)
+        return EXIT_BAD_INPUT
     have = done(jsonl) if args.resume else set()
-    todo = [j for j in todo if (j.scenario.name, j.scenario.search.horizon, j.seed, args.label) not in have]
+    todo = [j for j, key in zip(todo, keys) if key not in have]
+    skipped = len(keys) - len(todo)
     extra = None
     if args.figures:
-        from vfi_jax.plot import plot_plan
-
         scenarios = {j.scenario.name: j.scenario for j in todo}
-        extra = lambda p: {"plan.png": lambda path: plot_plan(p, scenarios[p.meta["scenario"]], path)}  # noqa: E731
+        extra = lambda p: {"plan.png": lambda path: _figure(p, scenarios[p.meta["scenario"]], path)}  # noqa: E731
     writer = RunWriter(jsonl, out, args.label, extra)
     bar = _PoolProgress(len(todo), not args.quiet)
     rows, t = [], time.perf_counter()
     try:
-        for _, result in pooled(todo, slots=args.slots, sizes=args.batches, on_round=bar):
+        for _, result in pooled(todo, slots=args.slots, sizes=args.batches, on_round=bar, mix=args.pad):
             rows.append(writer.write(result))
             bar.errors += rows[-1]["status"] == "ERROR"
     finally:
@@ -279,7 +302,7 @@ def _plan_pooled(args: argparse.Namespace) -> int:
         print(f"{name} (horizon {k}): {len(ok)}/{len(rs)} reached the goal, mean stance changes {changes}"
               + (f", {err} raised (see {jsonl})" if err else ""))
     calls = sum(r.get("n_posture_calls", 0) for r in rows)
-    print(f"  {len(rows)} plans in {took:.0f} s ({len(have)} done before), {calls} posture calls; wrote {jsonl}")
+    print(f"  {len(rows)} plans in {took:.0f} s ({skipped} done before), {calls} posture calls; wrote {jsonl}")
     return EXIT_PLAN_FAILED if any(r["status"] == "ERROR" for r in rows) else 0
 
 
@@ -321,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pad the scenarios to common shapes, so that their calls share batches and compiles "
                         "(many plans; larger QPs, plans that differ by round-off: docs/pool.md)")
     p.add_argument("--label", default="", help="label of the run, in each plans.jsonl line (many plans)")
-    p.add_argument("--slots", type=int, default=256, help="plans searched at once (many plans; default 256)")
+    p.add_argument("--slots", type=_positive, default=256, help="plans searched at once (many plans; default 256)")
     p.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
                    help="batch sizes of posture calls, MIN·RATIO^k up to MAX (many plans; default 8,1024,2; "
                         "on a GPU 64,1024,4 compiles less)")

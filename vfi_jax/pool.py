@@ -29,7 +29,7 @@ fail are lost. :func:`pooled` yields every plan as it ends, so a caller can writ
 once (:mod:`vfi_jax.runs`) and an interrupted pool loses only the plans in flight.
 
 Several scenarios in one pool. A batch shares one problem, so the calls of different
-scenarios go in batches of their own. Scenarios padded alike
+scenarios go in batches of their own. With ``mix``, scenarios padded alike
 (:func:`vfi_jax.scenario.pad_to_common`: equal shapes and posture parameters, which are
 compiled in) are stacked instead, and their calls share batches, each row gathering its own
 problem (:func:`vfi_jax.posture.expand_mixed_jit`), so a mixed experiment fills its batches
@@ -191,12 +191,15 @@ def _error(job: Job, stage: str, err: BaseException) -> PlanError:
 
 def pooled(jobs: Iterable[Job], slots: int = SLOTS, sizes: Buckets | None = None,
            progress: Callable | None = None, on_round: Callable[[RoundInfo], None] | None = None,
-           ) -> Iterator[tuple[int, Plan | PlanError]]:
+           mix: bool = False) -> Iterator[tuple[int, Plan | PlanError]]:
     """Search the plans of ``jobs`` together (module docstring), yielding ``(index, plan)``
     as each ends: ``index`` its position in ``jobs``, ``plan`` a :class:`Plan` or a
     :class:`PlanError`. ``progress(info)`` is called after every executed step of any plan
     (:func:`vfi_jax.planner.plan`'s ``info``, with ``seed`` and ``scenario``), ``on_round``
-    after every round. ``planning_time_s`` of a plan is the wall time from its start to its
+    after every round; an exception in ``progress`` ends that plan as a :class:`PlanError`.
+    With ``mix``, scenarios of one compile key (padded alike) share batches (module
+    docstring); without it every problem keeps batches of its own, so that every plan is the
+    plan made alone bit for bit. ``planning_time_s`` of a plan is the wall time from its start to its
     end, while it shared the rounds with the others; ``meta["pool_share_s"]`` is what it cost
     the pool: its calls' share of the rounds' posture-call time (by number of calls,
     compiling excluded) plus its search machine's own running time. Raises ``ValueError`` on
@@ -205,7 +208,7 @@ def pooled(jobs: Iterable[Job], slots: int = SLOTS, sizes: Buckets | None = None
         raise ValueError(f"slots: expected ≥ 1, got {slots}")
     sizes = sizes or Buckets()
     jobs = list(jobs)
-    stacks = _stacks([j.scenario for j in jobs])
+    stacks = _stacks([j.scenario for j in jobs]) if mix else {}
     queue = deque(enumerate(jobs))
     active: list[_Active] = []
     done = 0
@@ -388,17 +391,19 @@ def _solve(members: list[tuple[_Active, list]], spent: planner.Counters, sizes: 
 
 
 def precompile(scenarios: Iterable[scm.Scenario], sizes: Buckets | None = None,
-               processes: int | None = None) -> float:
+               processes: int | None = None, mix: bool = False) -> float:
     """Compile the expand call of every distinct problem of ``scenarios`` at every batch size
-    of ``sizes``, so that a pool does not stop to compile a new shape in the middle of its
-    rounds. Compiling holds Python's lock, so threads do not overlap it (measured: two compiles
+    of ``sizes`` (the mixed call where ``mix`` stacks them, as in :func:`pooled`), so
+    that a pool does not stop to compile a new shape in the middle of its rounds.
+    Compiling holds Python's lock, so threads do not overlap it (measured: two compiles
     on two cores, 78 s one after the other, 82 s in two threads); with JAX's persistent
     compilation cache on (``JAX_COMPILATION_CACHE_DIR``), ``processes`` child processes
-    (default: one per compile, at most the CPU cores) compile into the cache side by side and
-    this process then loads each from it. Without the cache, one after another here.
+    (default: one per compile, at most the CPU cores) compile into the cache side by
+    side and this process then loads each from it. Without the cache, one after another
+    here.
     Returns the wall time (s)."""
     scenarios = list(scenarios)
-    stacks = _stacks(scenarios)
+    stacks = _stacks(scenarios) if mix else {}
     distinct = {_compile_key(sc): sc for sc in scenarios}  # one compile serves equal keys
     tasks = [(sc, b, stacks[k].problems if k in stacks else None) for k, sc in distinct.items()
              for b in (sizes or Buckets()).sizes]
@@ -428,14 +433,15 @@ def _compile_in_child(task: tuple, cache_dir: str) -> float:
 
 def plan_many(sc: scm.Scenario | Iterable[Job], seeds: Iterable[int] = (), horizon: int | None = None,
               progress=None, slots: int = SLOTS, sizes: Buckets | None = None,
-              on_round: Callable[[RoundInfo], None] | None = None, **overrides) -> list[Plan | PlanError]:
+              on_round: Callable[[RoundInfo], None] | None = None, mix: bool = False,
+              **overrides) -> list[Plan | PlanError]:
     """Plan the loaded scenario ``sc`` from the start of every seed in ``seeds``, all
     searches together (module docstring), or, with ``sc`` a list of :class:`Job` s, those
     plans. ``horizon`` and ``overrides`` (``SearchSettings`` fields) are those of
     :func:`vfi_jax.planner.plan` and apply to a scenario, not to jobs. Returns the plans in
     the order of the seeds (or jobs): a :class:`Plan`, or a :class:`PlanError` for a plan that
     raised. Raises ``TypeError`` on anything but a Scenario or jobs, and ``ValueError`` on a
-    bad horizon, ``target`` or pool size."""
+    bad horizon, ``target`` or pool size. ``mix``: as :func:`pooled`."""
     if isinstance(sc, scm.Scenario):
         settled = planner.settle(sc, horizon, overrides)
         jobs = [Job(settled, seed) for seed in seeds]
@@ -444,6 +450,6 @@ def plan_many(sc: scm.Scenario | Iterable[Job], seeds: Iterable[int] = (), horiz
         if any(not isinstance(j, Job) for j in jobs) or horizon is not None or overrides or tuple(seeds):
             raise TypeError("pool.plan_many: expected a loaded Scenario (with seeds), or a list of Jobs alone")
     out: list[Plan | PlanError | None] = [None] * len(jobs)
-    for index, p in pooled(jobs, slots, sizes, progress, on_round):
+    for index, p in pooled(jobs, slots, sizes, progress, on_round, mix):
         out[index] = p
     return out  # type: ignore[return-value]

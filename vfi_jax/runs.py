@@ -54,17 +54,21 @@ def record(plan, label: str = "") -> dict:
 
 def done(jsonl) -> set[tuple[str, int, int, str]]:
     """The (scenario, horizon, seed, label) of every plan the JSONL file ``jsonl`` holds
-    (none if it does not exist)."""
+    (none if it does not exist). Raises ``OSError`` on a file that is not a run's records."""
     from vfi_jax.stats import load_runs
 
     if not Path(jsonl).exists():
         return set()
-    return {(r["scenario"], int(r["horizon"]), int(r["seed"]), r.get("label", "")) for r in load_runs(jsonl)}
+    try:
+        return {(r["scenario"], int(r["horizon"]), int(r["seed"]), r.get("label", "")) for r in load_runs(jsonl)}
+    except (ValueError, KeyError, TypeError) as err:
+        raise OSError(f"{jsonl}: not the records of a run, cannot resume it ({type(err).__name__}: {err})") from None
 
 
 class RunWriter:
     """Writes each finished plan of a run as it comes (module docstring): its directory
-    under ``plans_dir`` (None: no files) with ``extra_files(plan)`` (name → writer, e.g.
+    under ``plans_dir`` (None: no files; with a ``label``, under ``plans_dir/label``, so that the
+    arms of one run keep their own plans) with ``extra_files(plan)`` (name → writer, e.g.
     a figure; see :func:`vfi_jax.plan.save_plan`), then its line in ``jsonl``."""
 
     def __init__(self, jsonl, plans_dir=None, label: str = "",
@@ -80,7 +84,7 @@ class RunWriter:
         from vfi_jax.plan import Plan, save_plan
 
         if self.plans_dir is not None and isinstance(plan, Plan):
-            save_plan(plan, self.plans_dir / plan_name(plan.meta),
+            save_plan(plan, self.plans_dir / self.label / plan_name(plan.meta),
                       self.extra_files(plan) if self.extra_files else None)
         row = record(plan, self.label)
         append_line(self.jsonl, json.dumps(row))
