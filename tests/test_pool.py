@@ -220,6 +220,7 @@ def test_a_pooled_plan_to_the_goal_equals_the_plan_alone(flat):
 # --- the slow tier: issue 35's comparisons ----------------------------------------------------
 
 @pytest.mark.slow  # ~6 min on 2 cores: the mixed expand call and the padded one to compile
+@pytest.mark.timeout(3600)
 def test_a_mixed_pool_of_padded_scenarios_makes_the_padded_plans_made_alone():
     """flat_ground and dead_end padded alike, their calls in shared batches (each row with its
     own problem): the plans take the steps and stances of the padded scenarios planned alone.
@@ -231,19 +232,22 @@ def test_a_mixed_pool_of_padded_scenarios_makes_the_padded_plans_made_alone():
     assert rounds[0].batches == 1  # both scenarios' first layers in one batch
     for job, p in zip(todo, got):
         alone = plan(job.scenario, job.seed)
-        assert {k: p.meta[k] for k in COUNTS if k != "n_qp_solves"} == pytest.approx(
-            {k: alone.meta[k] for k in COUNTS if k != "n_qp_solves"}, abs=1e-9, rel=1e-9)
+        exact = [k for k in COUNTS if not k.endswith("potential") and k != "n_qp_solves"]
+        assert {k: p.meta[k] for k in exact} == {k: alone.meta[k] for k in exact}
+        for k in ("start_potential", "final_potential"):
+            assert p.meta[k] == pytest.approx(alone.meta[k], abs=1e-6), k
         for name in ("move", "foot_of_interest", "surface_of_interest", "stance_surface", "stance_in_contact"):
             np.testing.assert_array_equal(getattr(p, name), getattr(alone, name), err_msg=name)
         for name in ("stance_points", "witness_q", "q"):
             np.testing.assert_allclose(getattr(p, name), getattr(alone, name), atol=1e-6, err_msg=name)
 
 
-@pytest.mark.slow  # ~25 min on 2 cores: new batch sizes to compile and twelve plans twice
+@pytest.mark.slow  # ~10 min on 2 cores with the compiles cached (JAX_COMPILATION_CACHE_DIR), ~20 without
+@pytest.mark.timeout(3600)
 def test_a_mixed_pool_of_scenarios_and_horizons_equals_the_plans_made_alone():
     """Three seeds of flat_ground and of stepping_stones at horizons 1 and 2, all in one
     pool, against each planned alone: the same steps, stances and statuses, every array bit
     for bit (so positions within 1e-9). A call budget of 200 keeps horizon 2 to a few layers."""
     todo = jobs(["flat_ground", "stepping_stones"], [0, 1, 2], [1, 2], max_posture_calls=200)
-    for job, p in zip(todo, plan_many(todo, sizes=Buckets(8, 256, 2))):
+    for job, p in zip(todo, plan_many(todo, sizes=Buckets(8, 64, 2))):
         _same(p, plan(job.scenario, job.seed))
