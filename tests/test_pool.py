@@ -249,5 +249,11 @@ def test_a_mixed_pool_of_scenarios_and_horizons_equals_the_plans_made_alone():
     pool, against each planned alone: the same steps, stances and statuses, every array bit
     for bit (so positions within 1e-9). A call budget of 200 keeps horizon 2 to a few layers."""
     todo = jobs(["flat_ground", "stepping_stones"], [0, 1, 2], [1, 2], max_posture_calls=200)
-    for job, p in zip(todo, plan_many(todo, sizes=Buckets(8, 64, 2))):
-        _same(p, plan(job.scenario, job.seed))
+    rounds = []
+    got = plan_many(todo, sizes=Buckets(8, 64, 2), on_round=rounds.append)
+    assert len(got) == 12 and all(isinstance(p, vfi_jax.Plan) for p in got)
+    assert max(r.planned for r in rounds) == 12 and max(r.calls for r in rounds) > 64  # all in play, full batches
+    for job, p in zip(todo, got):
+        alone = plan(job.scenario, job.seed)
+        assert p.meta["horizon"] == job.scenario.search.horizon and p.meta["n_steps"] == alone.meta["n_steps"] > 0
+        _same(p, alone)
