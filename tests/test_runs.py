@@ -41,7 +41,16 @@ def test_records_of_an_error_and_the_plans_a_run_holds(tmp_path):
     assert row["label"] == "arm" and row["machine"] and row["versions"]
     assert not (tmp_path / "sub" / "flat_ground-h2-s4").exists()  # an error has no files
     assert load_runs(w.jsonl) == [row]
-    assert runs.done(w.jsonl) == {("flat_ground", 2, 4, "arm")} and runs.done(tmp_path / "none.jsonl") == set()
+    assert runs.done(w.jsonl) == {("flat_ground", "default", 2, 4, "arm")}
+    assert runs.done(tmp_path / "none.jsonl") == set()
+    w.write(PlanError("flat_ground", 4, 2, "expand", "FloatingPointError: boom", preset="paper"))
+    assert ("flat_ground", "paper", 2, 4, "arm") in runs.done(w.jsonl)  # another preset is another plan
+
+
+def test_a_plan_of_another_preset_has_its_own_directory_name():
+    meta = {"scenario": "flat_ground", "horizon": 2, "seed": 4}
+    assert runs.plan_name(meta) == runs.plan_name({**meta, "preset": "default"}) == "flat_ground-h2-s4"
+    assert runs.plan_name({**meta, "preset": "paper"}) == "flat_ground-paper-h2-s4"
 
 
 @pytest.mark.integration  # a pooled run in a subprocess, killed and resumed: ~1.5 min

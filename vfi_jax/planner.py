@@ -437,7 +437,8 @@ def assemble(sc, seed, root, trace, counters, wall) -> Plan:
     final = trace.moves[-1][1] if trace.moves else root
     nq = q.shape[1]
     meta = {
-        "scenario": sc.name, "scenario_source": sc.source, "seed": seed, "horizon": sc.search.horizon,
+        "scenario": sc.name, "scenario_source": sc.source, "preset": sc.preset, "seed": seed,
+        "horizon": sc.search.horizon,
         "deepening": sc.search.deepening, "target": sc.search.target,
         "balance_weight": sc.search.balance_weight,
         "status": trace.status.name, "reached_goal": trace.status == PlanStatus.REACHED_GOAL,

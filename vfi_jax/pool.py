@@ -71,9 +71,9 @@ class Job:
 @dataclass(frozen=True)
 class PlanError:
     """A pooled plan that raised, in place of its :class:`~vfi_jax.plan.Plan`: where
-    (``stage``: start, search, expand, assemble), the exception as ``Type: message`` and
-    its traceback. ``meta`` holds the fields of a plan's meta that a record needs, with
-    ``status`` ``"ERROR"``."""
+    (``stage``: start, search, expand, assemble), the exception as ``Type: message``, its
+    traceback and the scenario's planner ``preset``. ``meta`` holds the fields of a plan's
+    meta that a record needs, with ``status`` ``"ERROR"``."""
 
     scenario: str
     seed: int
@@ -81,11 +81,13 @@ class PlanError:
     stage: str
     error: str
     traceback: str = field(repr=False, default="")
+    preset: str = "default"
     reached_goal = False
 
     @property
     def meta(self) -> dict:
-        return {"scenario": self.scenario, "seed": self.seed, "horizon": self.horizon, "status": "ERROR",
+        return {"scenario": self.scenario, "preset": self.preset, "seed": self.seed, "horizon": self.horizon,
+                "status": "ERROR",
                 "reached_goal": False, "error": self.error, "error_stage": self.stage}
 
 
@@ -186,7 +188,7 @@ class _Active:
 def _error(job: Job, stage: str, err: BaseException) -> PlanError:
     sc = job.scenario
     return PlanError(sc.name, job.seed, sc.search.horizon, stage, f"{type(err).__name__}: {err}",
-                     "".join(traceback.format_exception(err)))
+                     "".join(traceback.format_exception(err)), sc.preset)
 
 
 def pooled(jobs: Iterable[Job], slots: int = SLOTS, sizes: Buckets | None = None,

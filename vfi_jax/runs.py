@@ -24,14 +24,17 @@ from pathlib import Path
 from vfi_jax import machine as vm
 
 # the fields of a plan's meta that its record keeps (plus those below)
-FIELDS = ("scenario", "seed", "horizon", "status", "reached_goal", "n_steps", "deepening", "target",
+FIELDS = ("scenario", "preset", "seed", "horizon", "status", "reached_goal", "n_steps", "deepening", "target",
           "balance_weight", "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s", "compile_time_s",
           "n_posture_calls", "n_qp_solves", "n_layers", "final_goal_error", "pool_share_s")
 
 
 def plan_name(meta: dict) -> str:
-    """The directory name of a plan in a run: ``<scenario>-h<horizon>-s<seed>``."""
-    return f"{meta['scenario']}-h{meta['horizon']}-s{meta['seed']}"
+    """The directory name of a plan in a run: ``<scenario>-h<horizon>-s<seed>``, or
+    ``<scenario>-<preset>-h<horizon>-s<seed>`` when planned with another planner file
+    than ``default``."""
+    preset = meta.get("preset", "default")
+    return f"{meta['scenario']}{'' if preset == 'default' else '-' + preset}-h{meta['horizon']}-s{meta['seed']}"
 
 
 def record(plan, label: str = "") -> dict:
@@ -52,15 +55,17 @@ def record(plan, label: str = "") -> dict:
     return row
 
 
-def done(jsonl) -> set[tuple[str, int, int, str]]:
-    """The (scenario, horizon, seed, label) of every plan the JSONL file ``jsonl`` holds
-    (none if it does not exist). Raises ``OSError`` on a file that is not a run's records."""
+def done(jsonl) -> set[tuple[str, str, int, int, str]]:
+    """The (scenario, preset, horizon, seed, label) of every plan the JSONL file ``jsonl``
+    holds (none if it does not exist; a record without ``preset`` is ``default``'s). Raises
+    ``OSError`` on a file that is not a run's records."""
     from vfi_jax.stats import load_runs
 
     if not Path(jsonl).exists():
         return set()
     try:
-        return {(r["scenario"], int(r["horizon"]), int(r["seed"]), r.get("label", "")) for r in load_runs(jsonl)}
+        return {(r["scenario"], r.get("preset", "default"), int(r["horizon"]), int(r["seed"]), r.get("label", ""))
+                for r in load_runs(jsonl)}
     except (ValueError, KeyError, TypeError) as err:
         raise OSError(f"{jsonl}: not the records of a run, cannot resume it ({type(err).__name__}: {err})") from None
 

@@ -68,7 +68,8 @@ class SearchSettings:
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario. ``surfaces`` and ``faces`` keep the environment's source
-    objects (for plots and MJCF export); ``problem`` is what the posture generator takes."""
+    objects (for plots and MJCF export); ``preset`` names the planner file of its ``params``
+    and ``search``; ``problem`` is what the posture generator takes."""
 
     name: str
     description: str
@@ -89,6 +90,7 @@ class Scenario:
     goal_height_tolerance: float | None
     search: SearchSettings
     friction: float
+    preset: str = "default"  # the planner file it is planned with (configs/planner/<preset>.yaml)
     problem: pm.Problem | None = field(repr=False, default=None)
 
 

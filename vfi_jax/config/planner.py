@@ -1,23 +1,32 @@
-"""Planner YAML (``configs/planner/*.yaml``, reference: docs/posture.md) → validated
-:class:`vfi_jax.posture.PostureParams`.
+"""Planner YAML (``configs/planner/*.yaml``, reference: docs/posture.md, docs/presets.md) →
+validated :class:`vfi_jax.posture.PostureParams` and search settings.
 
 A planner file has a ``posture:`` section (the generator's gains, limits and tolerances;
 any key left out keeps the dataclass default), ``support:`` (``support.SupportParams``: the
-support polygons' directions, generators, normal-force cap and box) and ``qp:`` (the QP
-backend, the IPM's factorisation, compaction and restart). A scenario's ``posture:``
-section (``POSTURE_SCHEMA``) overrides the file's.
+support polygons' directions, generators, normal-force cap and box), ``qp:`` (the QP
+backend, the IPM's factorisation, compaction and restart) and, optionally, ``search:``
+(``scenario.SearchSettings`` fields). ``base: NAME`` reads another planner file first and
+changes only the keys this one sets, so a variant is its list of differences.
+
+A scenario's ``posture:`` and ``search:`` sections override an ordinary planner file's
+values. A **preset** (``preset: true``, e.g. ``paper``) is a method: its values override
+the scenario's, so every scenario planned with it runs the same method; keys it leaves
+unset stay the scenario's (:func:`merge_sections`).
 """
 
 from __future__ import annotations
 
 import typing
+from pathlib import Path
 
 from vfi_jax import config as cfg
 from vfi_jax.posture import PostureParams
 from vfi_jax.qp import Backend, cholesky
+from vfi_jax.search import SEARCH_TARGETS
 from vfi_jax.support import SupportParams
 
 DEFAULT_PLANNER = cfg.packaged("planner", "default.yaml")
+SECTIONS = ("posture", "support", "qp", "search")
 
 _P, _I = cfg.Float(positive=True), cfg.Int(min=1)
 _POSTURE_FIELDS = {
@@ -26,7 +35,8 @@ _POSTURE_FIELDS = {
     "friction_margin": cfg.Float(positive=True, max=1.0),
     "tilt_max": cfg.Float(positive=True, max=3.14159), "tilt_buffer": _P, "contact_height": _P,
     "tau_max": _P, "tau_min": _P, "delta_tau": _P, "tau_eta": cfg.Float(positive=True, max=1.0),
-    "task_speed": _P, "lam": cfg.Float(min=0.0), "alpha": cfg.Float(min=0.0), "beta": cfg.Float(min=0.0),
+    "task_speed": cfg.Float(positive=True, infinite=True),
+    "lam": cfg.Float(min=0.0), "alpha": cfg.Float(min=0.0), "beta": cfg.Float(min=0.0),
     "gamma": cfg.Float(min=0.0), "waypoint_handover": cfg.Float(min=0.0), "lift_steps": _I,
     "shift_steps": cfg.Int(min=0), "shift_tol": _P,
     "transition_steps": _I, "place_steps": _I,
@@ -35,8 +45,20 @@ _POSTURE_FIELDS = {
     "blocking": cfg.Table(cfg.Nullable(cfg.Str())),
 }
 POSTURE_SCHEMA = cfg.Record({k: cfg.Field(v, None) for k, v in _POSTURE_FIELDS.items()})
+_SEARCH_FIELDS = {
+    "horizon": cfg.Int(min=1), "max_steps": cfg.Int(min=1), "timeout_s": cfg.Float(positive=True),
+    "max_posture_calls": cfg.Nullable(cfg.Int(min=1)), "reach": cfg.Float(positive=True, infinite=True),
+    "progress_tol": cfg.Float(min=0.0), "torso_weight": cfg.Float(min=0.0), "max_backups": cfg.Int(min=0),
+    "deepening": cfg.Int(min=0), "target": cfg.Str(choices=SEARCH_TARGETS), "balance_weight": cfg.Float(min=0.0),
+    "batch_size": cfg.Int(min=1),
+}
+# every key optional (None: not set here); ``reach: .inf``: no reach pruning (any distance)
+SEARCH_SCHEMA = cfg.Record({k: cfg.Field(v, None) for k, v in _SEARCH_FIELDS.items()})
 PLANNER_SCHEMA = cfg.Record({
-    "posture": POSTURE_SCHEMA,
+    "base": cfg.Field(cfg.Nullable(cfg.Str()), None),
+    "preset": cfg.Field(cfg.Bool(), False),
+    "description": cfg.Field(cfg.Str(), ""),
+    "posture": cfg.Field(POSTURE_SCHEMA, {}),
     "support": cfg.Field(cfg.Record({
         "n_directions": cfg.Field(cfg.Int(min=3), None), "n_generators": cfg.Field(cfg.Int(min=3), None),
         "max_normal_force": cfg.Field(cfg.Nullable(_P), None), "box": cfg.Field(_P, None),
@@ -47,7 +69,46 @@ PLANNER_SCHEMA = cfg.Record({
         "compact": cfg.Field(cfg.Bool(), None),
         "restart": cfg.Field(cfg.Bool(), None),
     }), {}),
+    "search": cfg.Field(SEARCH_SCHEMA, {}),
 })
+
+
+def load_planner(path=DEFAULT_PLANNER, _seen=()) -> dict:
+    """A planner file (``PLANNER_SCHEMA``) with its ``base`` chain resolved: the base's
+    sections, with every key this file sets (not None) replaced. ``preset`` and
+    ``description`` are this file's own, and ``own`` names the keys of each section that
+    this file itself sets (those a preset imposes on a scenario). ``base`` is a built-in planner name or a path
+    (relative to this file). A missing section is empty; a ``posture:`` section must
+    exist somewhere in the chain. Raises ``ConfigError`` naming the file and key."""
+    path = Path(str(path))
+    data = cfg.load(path, PLANNER_SCHEMA)
+    data["own"] = {k: {n for n, v in data[k].items() if v is not None} for k in SECTIONS}  # set in this file
+    if data["base"] is None:
+        if "posture" not in (cfg.load_yaml(path) or {}):
+            raise cfg.ConfigError(str(path), "posture", "missing key (a planner file without base: needs posture:)")
+        return data
+    name = data["base"]
+    base_path = (path.parent / name if name.endswith((".yaml", ".yml")) else cfg.packaged("planner", name + ".yaml"))
+    if not Path(str(base_path)).is_file():
+        raise cfg.ConfigError(str(path), "base", f"no planner file {name!r} ({base_path})")
+    if str(base_path) in _seen or str(base_path) == str(path):
+        raise cfg.ConfigError(str(path), "base", f"{name!r} is based on this file again (a cycle)")
+    base = load_planner(base_path, (*_seen, str(path)))
+    return {**data, **{k: {**base[k], **{n: v for n, v in data[k].items() if v is not None}} for k in SECTIONS}}
+
+
+def merge_sections(planner: dict, scenario: dict) -> dict:
+    """The values a scenario is planned with, per section (``posture``, ``search``): an
+    ordinary planner file's values with the scenario's (``scenario``, e.g. ``{"posture":
+    {...}}``; None: not set) over them; for a preset, the keys the preset file itself sets
+    over the scenario's in turn. Returns a planner dict like :func:`load_planner`'s."""
+    out = dict(planner)
+    for k, given in scenario.items():
+        given = {n: v for n, v in (given or {}).items() if v is not None}
+        values = planner.get(k, {})
+        imposed = {n: values[n] for n in planner.get("own", {}).get(k, ())} if planner.get("preset") else {}
+        out[k] = {**values, **given, **imposed}
+    return out
 
 
 def posture_params_from_dict(data: dict, leg_names, source="<dict>") -> PostureParams:
@@ -87,13 +148,13 @@ def posture_params_from_dict(data: dict, leg_names, source="<dict>") -> PostureP
 
 def load_posture_params(path=DEFAULT_PLANNER, leg_names=("L1", "L2", "L3", "R1", "R2", "R3"),
                         overrides=None, overrides_source=None) -> PostureParams:
-    """Read a planner YAML (``configs/planner/default.yaml``) into :class:`PostureParams`;
-    a bad file raises :class:`vfi_jax.config.ConfigError` naming the key. ``overrides``
-    (a ``POSTURE_SCHEMA``-validated dict, e.g. a scenario's ``posture:`` section, read
-    from ``overrides_source``) replaces the file's ``posture:`` values it sets."""
-    data = cfg.load(path, PLANNER_SCHEMA)
-    given = {k: v for k, v in (overrides or {}).items() if v is not None}
-    if not given:
+    """Read a planner YAML (``configs/planner/default.yaml``, its ``base`` chain resolved)
+    into :class:`PostureParams`; a bad file raises :class:`vfi_jax.config.ConfigError`
+    naming the key. ``overrides`` (a ``POSTURE_SCHEMA``-validated dict, e.g. a scenario's
+    ``posture:`` section, read from ``overrides_source``) replaces the values it sets, or,
+    for a preset, those the preset leaves unset (:func:`merge_sections`)."""
+    data = load_planner(path)
+    if not any(v is not None for v in (overrides or {}).values()):
         return posture_params_from_dict(data, tuple(leg_names), str(path))
-    data = {**data, "posture": {**data["posture"], **given}}
+    data = merge_sections(data, {"posture": overrides})
     return posture_params_from_dict(data, tuple(leg_names), f"{overrides_source} (over {path})")

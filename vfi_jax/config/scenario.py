@@ -39,7 +39,7 @@ import numpy as np
 from vfi_jax import config as cfg
 from vfi_jax import environment as envm
 from vfi_jax import guide as gm
-from vfi_jax.config.planner import POSTURE_SCHEMA, load_posture_params
+from vfi_jax.config.planner import POSTURE_SCHEMA, SEARCH_SCHEMA, load_planner, merge_sections, posture_params_from_dict
 from vfi_jax.config.robot import load_robot
 from vfi_jax.robot import forward_kinematics, home_configuration
 from vfi_jax.scenario import (
@@ -52,7 +52,6 @@ from vfi_jax.scenario import (
     with_problem,
     yaw_quaternion,
 )
-from vfi_jax.search import SEARCH_TARGETS
 
 DEFAULT_SCENARIO = "flat_ground"
 SCENARIO_DIR = ("scenarios",)
@@ -67,20 +66,6 @@ _SURFACE = cfg.Record({
 _PLANE = cfg.Record({"normal": _V3, "point": _V3})
 _FACE = cfg.Record({"normal": _V3, "point": _V3, "activation": cfg.Field(cfg.List(_PLANE), ())})
 _BOX = cfg.Record({"lower": _V3, "upper": _V3})
-_SEARCH_FIELDS = {
-    "horizon": cfg.Field(cfg.Int(min=1), 1),
-    "max_steps": cfg.Field(cfg.Int(min=1), 80),
-    "timeout_s": cfg.Field(cfg.Float(positive=True), 1800.0),
-    "max_posture_calls": cfg.Field(cfg.Nullable(cfg.Int(min=1)), None),
-    "reach": cfg.Field(cfg.Float(positive=True), 0.3),
-    "progress_tol": cfg.Field(cfg.Float(min=0.0), 0.005),
-    "torso_weight": cfg.Field(cfg.Float(min=0.0), 2.0),
-    "max_backups": cfg.Field(cfg.Int(min=0), 8),
-    "deepening": cfg.Field(cfg.Int(min=0), 0),
-    "target": cfg.Field(cfg.Str(choices=SEARCH_TARGETS), "horizon"),
-    "balance_weight": cfg.Field(cfg.Float(min=0.0), 0.0),
-    "batch_size": cfg.Field(cfg.Int(min=1), 8),
-}
 SCENARIO_SCHEMA = cfg.Record({
     "name": cfg.Str(),
     "description": cfg.Field(cfg.Str(), ""),
@@ -109,7 +94,7 @@ SCENARIO_SCHEMA = cfg.Record({
         "feet": cfg.Field(cfg.Nullable(cfg.Table(cfg.Array((None, 3)))), None),
         "patch_margin": cfg.Field(cfg.Float(min=0.0), 0.0),
     }),
-    "search": cfg.Field(cfg.Record(_SEARCH_FIELDS), {k: f.default for k, f in _SEARCH_FIELDS.items()}),
+    "search": cfg.Field(SEARCH_SCHEMA, {}),  # unset keys: the planner file's, else SearchSettings' defaults
 })
 
 
@@ -185,15 +170,20 @@ def _guide(d, robot, surfaces, leg_names, source):
     return gm.make_guide(feet, torso, rot)
 
 
-def load_scenario(name_or_path=DEFAULT_SCENARIO) -> Scenario:
-    """Read and validate a scenario (a built-in name or a YAML path); raises ``ConfigError``
-    naming the file and key on any problem, ``OSError`` if a file cannot be read."""
+def load_scenario(name_or_path=DEFAULT_SCENARIO, planner: str | None = None) -> Scenario:
+    """Read and validate a scenario (a built-in name or a YAML path), planned with the
+    scenario's own ``planner:`` file or with ``planner`` (a built-in planner name such as
+    ``"paper"``, or a path), which replaces it (``config.planner``: a preset's values
+    override the scenario's ``posture:`` and ``search:``). Raises ``ConfigError`` naming
+    the file and key on any problem, ``OSError`` if a file cannot be read."""
     path = _resolve(name_or_path, "scenarios")
     source = str(path)
     d = cfg.load(path, SCENARIO_SCHEMA)
     robot = load_robot(_resolve(d["robot"], "robots", source, "robot"))
-    params = load_posture_params(_resolve(d["planner"], "planner", source, "planner"), robot.leg_names,
-                                 overrides=d["posture"], overrides_source=source)
+    planner_path = _resolve(planner, "planner") if planner is not None else _resolve(d["planner"], "planner", source,
+                                                                                     "planner")
+    plan_cfg = merge_sections(load_planner(planner_path), {"posture": d["posture"], "search": d["search"]})
+    params = posture_params_from_dict(plan_cfg, robot.leg_names, f"{source} (over {planner_path})")
     surfaces = tuple(_surface(n, s, d["friction"], source) for n, s in d["surfaces"].items())
     faces = []
     for n, b in d["obstacles"]["boxes"].items():
@@ -210,7 +200,7 @@ def load_scenario(name_or_path=DEFAULT_SCENARIO) -> Scenario:
         env = envm.make_environment(faces, surfaces)
     except ValueError as err:
         raise cfg.ConfigError(source, "surfaces", str(err)) from None
-    search = SearchSettings(**d["search"])
+    search = SearchSettings(**{k: v for k, v in plan_cfg["search"].items() if v is not None})
     if search.horizon > MAX_HORIZON:
         raise cfg.ConfigError(source, "search.horizon", f"expected 1–{MAX_HORIZON}, got {search.horizon}")
     guide = _guide(d["guide"], robot, surfaces, robot.leg_names, source)
@@ -220,7 +210,7 @@ def load_scenario(name_or_path=DEFAULT_SCENARIO) -> Scenario:
         start_xy=d["start"]["xy"], start_yaw=d["start"]["yaw"], start_std_xy=d["start"]["std"]["xy"],
         start_std_yaw=d["start"]["std"]["yaw"], goal=d["goal"]["torso"], goal_tolerance=d["goal"]["tolerance"],
         goal_height_tolerance=d["goal"]["height_tolerance"],
-        search=search, friction=d["friction"],
+        search=search, friction=d["friction"], preset=Path(str(planner_path)).stem,
     )
     sc = with_problem(sc)
     start_stance(sc, start_configuration(sc, seed=None))  # the mean start must be valid

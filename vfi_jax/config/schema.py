@@ -94,18 +94,20 @@ def _is_number(value: Any) -> bool:
 @dataclass(frozen=True)
 class Float:
     """A finite real number, optionally bounded (``min``/``max`` inclusive, ``positive``
-    strict)."""
+    strict); ``infinite``: +∞ (YAML ``.inf``) is allowed too, meaning "no limit"."""
 
     min: float | None = None
     max: float | None = None
     positive: bool = False
+    infinite: bool = False
 
     def __call__(self, value, path):
+        what = "a finite number or .inf" if self.infinite else "a finite number"
         if not _is_number(value):
-            raise _Invalid(path, f"expected a finite number, got {_describe(value)}")
+            raise _Invalid(path, f"expected {what}, got {_describe(value)}")
         value = float(value)
-        if not math.isfinite(value):
-            raise _Invalid(path, f"expected a finite number, got {value}")
+        if not (math.isfinite(value) or (self.infinite and value == math.inf)):
+            raise _Invalid(path, f"expected {what}, got {value}")
         if self.positive and not value > 0:
             raise _Invalid(path, f"expected a positive number, got {value}")
         if self.min is not None and value < self.min:

@@ -37,8 +37,9 @@ def _shift_error(call: Call, q):
 def _capped(e, grad_norm, speed):
     """Task error η_o x̃ (scalar) capped so that the point it moves (CoM, foot or torso)
     is asked for at most ``speed``: the minimum-norm point velocity solving
-    ∇x̃ · ṗ = −e has norm |e| / ‖∇x̃‖."""
-    return jnp.sign(e) * jnp.minimum(jnp.abs(e), speed * grad_norm)
+    ∇x̃ · ṗ = −e has norm |e| / ‖∇x̃‖. ``speed`` +∞: no cap, e itself (the paper's task)."""
+    cap = jnp.where(jnp.isinf(speed), jnp.inf, speed * grad_norm)  # ∞ · 0 would be NaN
+    return jnp.sign(e) * jnp.minimum(jnp.abs(e), cap)
 
 
 def task(problem: Problem, call: Call, q, kin, jac, stage, inside, eta_o):

@@ -23,7 +23,7 @@ def plan_scenario(plan):
     """The scenario a plan was made on: its recorded source file if it still exists,
     else the built-in scenario of its name."""
     src = plan.meta.get("scenario_source")
-    return load_scenario(src if src and Path(src).is_file() else plan.meta["scenario"])
+    return load_scenario(src if src and Path(src).is_file() else plan.meta["scenario"], planner=plan.meta.get("preset"))
 
 
 def validate_plan(plan, scenario=None, sim=None, physics=True, name=None) -> dict:
