@@ -16,6 +16,8 @@ from vfi_jax.config import ConfigError
 
 EXIT_BAD_INPUT = 2
 EXIT_PLAN_FAILED = 1
+# the paper's four scenarios (vfi_jax.experiment.PAPER_SCENARIOS once they are built in)
+DEFAULT_EXPERIMENT_SCENARIOS = ("chimney_walking", "wall_walking", "chimney_climbing", "stepping_stones")
 
 
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
@@ -151,7 +153,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from vfi_jax.planner import plan
     from vfi_jax.plot import plot_plan
 
-    sc = load_scenario(args.scenario[0])
+    sc = load_scenario(args.scenario[0], planner=args.planner)
     out = Path(args.out)
     progress = _Progress(not args.quiet)
     try:
@@ -268,10 +270,10 @@ def _plan_pooled(args: argparse.Namespace) -> int:
     if jsonl.exists() and not args.resume:
         raise OSError(f"{jsonl} exists: pass --resume to go on with its run, or choose another --out")
     todo = jobs(args.scenario, args.seeds if args.seeds is not None else [args.seed], args.horizon, pad=args.pad,
-                **_budgets(args))
-    keys = [(j.scenario.name, j.scenario.search.horizon, j.seed, args.label) for j in todo]
+                planner=args.planner, **_budgets(args))
+    keys = [(j.scenario.name, j.scenario.preset, j.scenario.search.horizon, j.seed, args.label) for j in todo]
     if len(set(keys)) != len(keys):
-        twice = sorted({f"{k[0]} (horizon {k[1]}, seed {k[2]})" for k in keys if keys.count(k) > 1})
+        twice = sorted({f"{k[0]} (horizon {k[2]}, seed {k[3]})" for k in keys if keys.count(k) > 1})
         print(f"vfi-jax: error: two plans of one name, horizon and seed would share a record: {', '.join(twice)} "
               "(give each scenario file its own name)", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -306,6 +308,58 @@ def _plan_pooled(args: argparse.Namespace) -> int:
     return EXIT_PLAN_FAILED if any(r["status"] == "ERROR" for r in rows) else 0
 
 
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    """``vfi-jax experiment``: the paper's comparison into one JSONL (vfi_jax.experiment)."""
+    from vfi_jax import experiment
+
+    bar: Any = None
+    counts: dict = {}
+
+    def start(todo: int, skipped: int) -> None:
+        nonlocal bar
+        print(f"{todo} plans to make, {skipped} in {args.out} already", file=sys.stderr)
+        if not args.quiet:
+            from tqdm import tqdm
+
+            bar = tqdm(total=todo, desc="plans", unit="plan", file=sys.stderr)
+
+    def on_row(line: dict) -> None:
+        key = (line["planner"], "goal" if line.get("reached_goal") else line["status"].lower())
+        counts[key] = counts.get(key, 0) + 1
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(" ".join(f"{p}:{s} {c}" for (p, s), c in sorted(counts.items())))
+
+    try:
+        rows = experiment.run(args.out, args.scenarios, args.planners, args.horizons, args.n, args.seed,
+                              timeout_s=args.timeout, max_calls=args.max_calls, slots=args.slots,
+                              sizes=args.batches, pad=args.pad, ray=args.ray, on_row=on_row, on_start=start)
+    except ValueError as err:
+        print(f"vfi-jax: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    finally:
+        if bar is not None:
+            bar.close()
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["planner"], r["horizon"]), []).append(r)
+    for (name, planner, k), rs in sorted(groups.items(), key=lambda kv: str(kv[0])):
+        ok = [r for r in rs if r["reached_goal"]]
+        changes = f"{sum(r['n_stance_changes'] for r in ok) / len(ok):.1f}" if ok else "-"
+        print(f"{name} {planner}" + (f" (horizon {k})" if k is not None else "")
+              + f": {len(ok)}/{len(rs)} reached the goal, mean stance changes {changes}")
+    print(f"  wrote {len(rows)} lines to {args.out}")
+    return EXIT_PLAN_FAILED if any(r["status"] == "ERROR" for r in rows) else 0
+
+
+def _planner_names(text: str) -> str:
+    from vfi_jax.experiment import PLANNERS
+
+    if text not in PLANNERS:
+        raise argparse.ArgumentTypeError(f"unknown planner {text!r} (planners: {', '.join(PLANNERS)})")
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     from vfi_jax.search import MAX_HORIZON  # imports nothing heavy: --help stays fast
 
@@ -330,7 +384,10 @@ def build_parser() -> argparse.ArgumentParser:
     seeds.add_argument("--draws", type=draws, dest="seeds", metavar="N",
                        help="start draws 0 to N-1 searched together (--seeds 0-(N-1))")
     p.add_argument("--horizon", type=int, choices=range(1, MAX_HORIZON + 1), default=None, metavar="K",
-                   help=f"RHCP horizon 1-{MAX_HORIZON} (default: the scenario's)")
+                   help=f"RHCP horizon 1-{MAX_HORIZON} (default: the scenario's, or the planner preset's)")
+    p.add_argument("--planner", default=None, metavar="NAME",
+                   help="planner file: a built-in name (default, paper: docs/presets.md) or a YAML path "
+                        "(default: the scenario's own)")
     p.add_argument("--max-calls", type=int, default=None, metavar="N",
                    help="posture-call budget of each plan, search.max_posture_calls (default: the scenario's)")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
@@ -378,6 +435,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overlay", action="store_true", help="draw contact points and support regions")
     p.add_argument("--no-video", action="store_true", help="keyframes only")
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("experiment", help="the paper's experiment: scenarios x planners x horizons x N start draws, "
+                       "one JSON line per plan, resumable (docs/experiment.md)")
+    p.add_argument("--scenarios", nargs="+", default=list(DEFAULT_EXPERIMENT_SCENARIOS), metavar="SCENARIO",
+                   help="scenario names or YAMLs (default: " + " ".join(DEFAULT_EXPERIMENT_SCENARIOS) + ")")
+    p.add_argument("--planners", nargs="+", type=_planner_names, default=["rhcp-paper", "rhcp", "cvbfp"],
+                   metavar="PLANNER", help="rhcp-paper (the paper preset), rhcp (ours), cvbfp (default: all three)")
+    p.add_argument("--horizons", nargs="+", type=int, choices=range(1, MAX_HORIZON + 1), default=[2], metavar="K",
+                   help="RHCP horizons (default: 2, the paper's; the horizon study: 1 2 3 4)")
+    p.add_argument("--n", type=_positive, default=130, help="start draws per scenario (default 130, the paper's)")
+    p.add_argument("--seed", type=int, default=20261224,
+                   help="experiment seed: the start draws (default 20261224; never used for tuning)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="wall-clock limit of each plan (s; default: the scenario's)")
+    p.add_argument("--max-calls", type=int, default=None, metavar="N",
+                   help="posture-call budget of each plan (default: the scenario's)")
+    p.add_argument("--out", default="RESULTS.jsonl", help="the experiment's JSONL: appended to, resumed from")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run on a Ray cluster: auto, local (a local instance) or host:port "
+                        "(pip install 'vfi_jax[ray]')")
+    p.add_argument("--pad", action="store_true", help="pad the scenarios alike: shared batches (docs/pool.md)")
+    p.add_argument("--slots", type=_positive, default=256, help="RHCP plans searched at once (default 256)")
+    p.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
+                   help="RHCP batch sizes (as vfi-jax plan --batches)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_experiment)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=_cmd_scenarios)

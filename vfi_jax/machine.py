@@ -36,6 +36,23 @@ def versions(packages=PACKAGES) -> dict:
     return out
 
 
+def commit() -> str | None:
+    """The git commit of the vfi_jax checkout this package runs from (``+dirty`` if tracked
+    files differ from it), or None for an installed copy outside a repository."""
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+dirty" if dirty else "") if head else None
+
+
 def device() -> dict:
     """JAX's default device (platform and kind, e.g. gpu / NVIDIA H100 80GB HBM3), how many of
     them batches are split over (``vfi_jax.devices``; on a CPU one per core) and the CPU."""
