@@ -25,7 +25,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("vfi_jax.scenario", "vfi_jax.plan", "vfi_jax.scenes"),
     ("vfi_jax.config.robot", "vfi_jax.config.planner", "vfi_jax.config.scenario"),
     ("vfi_jax.planner", "vfi_jax.pool", "vfi_jax.sim"),
-    ("vfi_jax.cli", "vfi_jax.plot", "vfi_jax.stats", "vfi_jax.runs", "vfi_jax.api", "vfi_jax"),
+    ("vfi_jax.cli", "vfi_jax.plot", "vfi_jax.stats", "vfi_jax.analysis", "vfi_jax.runs", "vfi_jax.api", "vfi_jax"),
 ]
 APART = [("vfi_jax.planner", "vfi_jax.sim"), ("vfi_jax.pool", "vfi_jax.sim")]  # same layer, never importing each other
 # (vfi_jax.pool imports the planner beside it: it drives the planner's pieces)

@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import json
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy import stats as sps
-
-import jax
-import jax.numpy as jnp
 
 from vfi_jax.stats import PARAMETERS, ConvergenceError, best, hdi, load_runs, student_t_logsf
 
@@ -140,7 +139,8 @@ def test_diagnostics_pass_a_converged_fit_and_fail_a_short_one(known_difference)
     short = best(y1, y2, num_warmup=5, num_samples=20, num_chains=2, seed=1)  # no warm-up to speak of
     problems = short.convergence_problems()
     assert any("ESS" in p for p in problems) and any("R-hat" in p for p in problems)
-    with pytest.raises(ConvergenceError, match=r"^wall_walking / stance changes: the sampler did not converge \(.*ESS \d+ < 400"):
+    failing = r"^wall_walking / stance changes: the sampler did not converge \(.*ESS \d+ < 400"
+    with pytest.raises(ConvergenceError, match=failing):
         short.check("wall_walking / stance changes")
 
 

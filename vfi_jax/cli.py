@@ -306,6 +306,64 @@ def _plan_pooled(args: argparse.Namespace) -> int:
     return EXIT_PLAN_FAILED if any(r["status"] == "ERROR" for r in rows) else 0
 
 
+def _compare(text: str) -> tuple[str, str]:
+    from vfi_jax.analysis import parse_compare
+
+    try:
+        return parse_compare(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _rope(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a ROPE half-width > 0, got {text!r}")
+    return value
+
+
+def _at_least_two(text: str) -> int:
+    if not text.isdigit() or int(text) < 2:
+        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 2 (R-hat compares chains), got {text!r}")
+    return int(text)
+
+
+def _cmd_analyse(args: argparse.Namespace) -> int:
+    """``vfi-jax analyse``: BEST of two planners per scenario (vfi_jax.analysis), the report
+    beside the experiment or in --out. Bad records exit 2 before any fit; a fit that did not
+    converge exits 1 and writes nothing, unless --allow-unconverged."""
+    from vfi_jax.analysis import METRICS, TREATMENTS, AnalysisError, analyse, write_report
+    from vfi_jax.stats import ConvergenceError
+
+    def show(c) -> None:
+        s = c.fit.summary()
+        lo, hi = s["difference_hdi"]
+        print(f"{c.scenario}: {METRICS[c.metric]}, {TREATMENTS[c.treatment]}: A − B {s['difference_mean']:.3g} "
+              f"[{lo:.3g}, {hi:.3g}], effect size {s['effect_size_mean']:.2f}, {s['decision']} "
+              f"(n {s['n1']} / {s['n2']}, R-hat {s['r_hat_max']:.3f}, ESS {s['ess_min']:.0f})")
+        for p in c.fit.convergence_problems():
+            print(f"vfi-jax: warning: {c.scenario} / {METRICS[c.metric]}: not converged: {p}", file=sys.stderr)
+
+    a, b = args.compare
+    try:
+        result = analyse(args.results, a, b, horizon=args.horizon, rope=args.rope, num_samples=args.samples,
+                         num_warmup=args.warmup, num_chains=args.chains, seed=args.seed,
+                         check=not args.allow_unconverged, on_fit=None if args.quiet else show)
+    except AnalysisError as err:
+        print(f"vfi-jax: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ConvergenceError as err:
+        print(f"vfi-jax: error: {err} (nothing written; --allow-unconverged writes it anyway)", file=sys.stderr)
+        return EXIT_PLAN_FAILED
+    out = Path(args.out) if args.out else Path(args.results).parent
+    files = write_report(result, out)
+    print(f"wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from vfi_jax.search import MAX_HORIZON  # imports nothing heavy: --help stays fast
 
@@ -378,6 +436,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overlay", action="store_true", help="draw contact points and support regions")
     p.add_argument("--no-video", action="store_true", help="keyframes only")
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("analyse", help="compare two planners per scenario with BEST (the paper's §6): "
+                       "analysis.md, analysis.json, best.png (and horizons.png)")
+    p.add_argument("results", help="the experiment: a JSONL file, one plan per line")
+    p.add_argument("--out", default=None, help="output directory (default: beside RESULTS)")
+    p.add_argument("--compare", type=_compare, default=("rhcp-paper", "cvbfp"), metavar="A:B",
+                   help="the planners compared, A − B (default rhcp-paper:cvbfp)")
+    p.add_argument("--horizon", type=int, choices=range(1, MAX_HORIZON + 1), default=2, metavar="K",
+                   help="the RHCP planners' horizon compared (default 2, the paper's)")
+    p.add_argument("--rope", type=_rope, default=0.1, help="ROPE half-width on the effect size (default 0.1)")
+    p.add_argument("--samples", type=_positive, default=2000, metavar="N", help="draws per chain (default 2000)")
+    p.add_argument("--warmup", type=_positive, default=1000, metavar="N", help="warm-up per chain (default 1000)")
+    p.add_argument("--chains", type=_at_least_two, default=2, metavar="C", help="chains, ≥ 2 (default 2)")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    p.add_argument("--allow-unconverged", action="store_true",
+                   help="write the report even if a fit has R-hat > 1.01 or ESS < 400 (warned, marked)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no line per fit")
+    p.set_defaults(func=_cmd_analyse)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=_cmd_scenarios)
