@@ -116,3 +116,12 @@ def test_analyse_bad_input_exits_2(experiment, tmp_path, capsys):
         main(["analyse", str(path), "--compare", "rhcp-paper:astar"])
     assert exit_.value.code == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["few.jsonl"]
+
+
+def test_analyse_exits_1_naming_a_fit_that_did_not_converge(experiment, tmp_path, capsys):
+    path, _ = experiment
+    out = tmp_path / "report"
+    assert main(["analyse", str(path), "--out", str(out), "--samples", "20", "--warmup", "5", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert "chimney_walking / stance changes, plans that reached the goal: the sampler did not converge" in err
+    assert "ESS" in err and not out.exists()
