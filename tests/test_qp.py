@@ -27,6 +27,7 @@ from vfi_jax.qp.kkt import Dense, Problem
 from vfi_jax.qp.problems import (
     posture_cost,
     posture_dense,
+    posture_general,
     posture_violation,
     random_posture_qps,
     reference_posture,
@@ -40,22 +41,6 @@ F32_VIOL, F32_GAP = 2e-4, 2e-3  # float32, SOLVED lanes (docs/qp.md)
 
 def jnp_args(p, dtype=jnp.float64):
     return {k: jnp.asarray(v, dtype) for k, v in p.items()}
-
-
-def qp_general_args(p):
-    """The posture problem p (one) in solve_qp's form, x = (q̇, s), hard slacks fixed at 0."""
-    J, W, s_max = p["J"], p["W"], p["s_max"]
-    n, m = J.shape[1], W.shape[0]
-    soft = s_max > 0
-    P = np.zeros((n + m, n + m))
-    P[:n, :n] = 2 * (J.T @ J + p["lam"] ** 2 * np.eye(n))
-    P[n:, n:] = 2 * p["alpha"] ** 2 * np.eye(m)
-    q = np.concatenate([2 * J.T @ p["e"], np.zeros(m)])
-    C = np.concatenate([W, -np.eye(m)], axis=1)
-    A = np.concatenate([p["a_eq"], np.zeros((1, m))], axis=1)
-    lb = np.concatenate([p["qd_min"], np.zeros(m)])
-    ub = np.concatenate([p["qd_max"], np.where(soft, s_max, 0.0)])
-    return P, q, A, p["b_eq"], C, np.full(m, -np.inf), p["w"], lb, ub
 
 
 def active_count(p, qd, s, tol=1e-7):
@@ -96,7 +81,7 @@ def test_posture_qps_match_reference(family):
 def test_general_entry_point_on_posture_qps(family):
     p, refs, _ = family
     k = 200
-    args = [np.stack(a) for a in zip(*(qp_general_args(take(p, i)) for i in range(k)))]
+    args = posture_general(take(p, slice(k)))
     r = jax.tree_util.tree_map(np.asarray, qp.solve_qp(*map(jnp.asarray, args)))
     assert np.all(r.status == Status.SOLVED)
     n = p["J"].shape[-1]
@@ -502,7 +487,7 @@ def test_compaction_gives_the_same_results():
     warm_off = qp.solve_posture_qp(**args, x0=x0, chunk=chunk, compact=False)
     np.testing.assert_array_equal(warm_on.iterations, warm_off.iterations)
     np.testing.assert_allclose(warm_on.qd, warm_off.qd, atol=1e-12)
-    dense = [jnp.asarray(np.stack(a)) for a in zip(*(qp_general_args(take(p, i)) for i in range(32)))]
+    dense = [jnp.asarray(a) for a in posture_general(take(p, slice(32)))]
     d_on, d_off = qp.solve_qp(*dense, chunk=chunk), qp.solve_qp(*dense, chunk=chunk, compact=False)
     np.testing.assert_array_equal(d_on.iterations, d_off.iterations)
     np.testing.assert_allclose(d_on.x, d_off.x, atol=1e-12)
@@ -608,7 +593,7 @@ def test_unrolled_cholesky_gives_the_same_solutions():
     assert np.all(np.asarray(r.status) == Status.SOLVED)
     np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-9)
     assert np.max(np.abs(np.asarray(r.iterations) - np.asarray(ref.iterations))) <= 1
-    dense = qp.solve_qp(*map(jnp.asarray, qp_general_args(take(p, 0))), linalg="columns")
+    dense = qp.solve_qp(*(jnp.asarray(a[0]) for a in posture_general(take(p, slice(1)))), linalg="columns")
     assert int(dense.status) == Status.SOLVED  # objective = cost − ‖e‖² (see above)
     np.testing.assert_allclose(float(dense.objective) + p["e"][0] @ p["e"][0], float(ref.objective[0]), rtol=1e-8)
     with pytest.raises(ValueError, match="unknown linalg 'qr'"):

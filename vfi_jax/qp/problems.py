@@ -1,5 +1,6 @@
 """Random posture-like QPs and a NumPy reference solve, shared by the QP tests and
-scripts/bench_qp.py (NumPy only; the reference needs the test extra, qpsolvers).
+scripts/bench_qp.py (NumPy only; the reference needs the test extra, qpsolvers). The same
+problems in ``solve_qp``'s dense form, a slack on every row, are ``posture_general``.
 
 The family mimics the posture generator's QP (paper eqs. 6, 7, 12, 13): n = 25 velocities,
 m VFI rows of which the first ``n_soft`` may carry a slack. A soft row violated at q̇ = 0 by
@@ -44,6 +45,35 @@ def random_posture_qps(rng, batch, n=25, m=64, n_soft=48, k=6):
     a_eq[:, 0, :4] = r
     return dict(J=J, e=e, lam=lam, alpha=alpha, W=W, w=w, s_max=s_max, qd_min=qd_min,
                 qd_max=qd_max, a_eq=a_eq, b_eq=np.zeros((batch, 1)))
+
+
+def posture_general(p):
+    """Posture problems (a batch dict of ``random_posture_qps``) in ``solve_qp``'s form, with a
+    slack on every row: x = (q̇, s) ∈ R^(n+m), so N = n + m.
+
+        min ½xᵀPx + qᵀx,  P = blockdiag(2(JᵀJ + λ²I), 2α²I),  q = (2Jᵀe, 0)
+        s.t. a_eq q̇ = b_eq,  W q̇ − s ≤ w (C = [W, −I], l = −inf, u = w),
+             q̇_min ≤ q̇ ≤ q̇_max,  0 ≤ s ≤ s_max (s_max = 0 on hard rows)
+
+    The slack boxes are exactly the slack each row needs: a soft row violated at q̇ = 0 has
+    s_max = −w, so the feasible set touches that bound, and every hard row (and every soft row
+    that q̇ = 0 satisfies) has the box [0, 0], of zero width (at least 17 of the 64 rows of
+    every problem of the default family). ½xᵀPx + qᵀx is the posture cost (eqs. 6–7) less
+    ‖e‖². Returns the tuple
+    (P (B, N, N), q (B, N), A (B, 1, N), b (B, 1), C (B, m, N), l, u (B, m), lb, ub (B, N)).
+    """
+    J, W, s_max = p["J"], p["W"], p["s_max"]
+    B, _, n = J.shape
+    m = W.shape[1]
+    P = np.zeros((B, n + m, n + m))
+    P[:, :n, :n] = 2 * (np.einsum("bki,bkj->bij", J, J) + p["lam"][:, None, None] ** 2 * np.eye(n))
+    P[:, n:, n:] = 2 * p["alpha"][:, None, None] ** 2 * np.eye(m)
+    q = np.concatenate([2 * np.einsum("bki,bk->bi", J, p["e"]), np.zeros((B, m))], axis=1)
+    C = np.concatenate([W, -np.broadcast_to(np.eye(m), (B, m, m))], axis=2)
+    A = np.concatenate([p["a_eq"], np.zeros((B, p["a_eq"].shape[1], m))], axis=2)
+    lb = np.concatenate([p["qd_min"], np.zeros((B, m))], axis=1)
+    ub = np.concatenate([p["qd_max"], np.maximum(s_max, 0.0)], axis=1)
+    return P, q, A, p["b_eq"], C, np.full((B, m), -np.inf), p["w"], lb, ub
 
 
 def take(problems, i):
