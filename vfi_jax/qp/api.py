@@ -101,12 +101,13 @@ def _valid_bounds(lo, hi):
     return ~jnp.any(jnp.isnan(lo) | jnp.isnan(hi) | (lo == jnp.inf) | (hi == -jnp.inf))
 
 
-def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, backend, settings, obj0=0.0):
+def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, backend, settings, obj0=0.0, fixed=False):
     """Run a backend on a sanitised single problem and assemble the outputs.
 
     kkt: the problem's structure; q (N,), A (p, N), b (p,), lo, hi (m + N,), x0 (N,) or None:
     the rows form of ``kkt.Problem``; ok: input valid; infeasible: some lower bound exceeds
-    its upper bound. Lanes that are not (ok & ~infeasible) are solved on a trivial stand-in
+    its upper bound; fixed: rows with lo = hi are solved as equalities (``Problem.fixed``; False:
+    none are). Lanes that are not (ok & ~infeasible) are solved on a trivial stand-in
     problem and reported by status, with x = 0. Returns (x, y, signed z, status, iterations,
     primal residual, dual residual, objective).
     """
@@ -117,7 +118,8 @@ def _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, backend, settings, obj
     hi_s = jnp.where(run, hi, jnp.inf)
     x0_s = None if x0 is None else jnp.where(run, x0, 0)
     A_s = jnp.where(run, A, 0)
-    problem = Problem(q=q_s, A=A_s, b=b_s, lo=lo_s, hi=hi_s, x0=x0_s, obj0=jnp.where(run, obj0, 0))
+    problem = Problem(q=q_s, A=A_s, b=b_s, lo=lo_s, hi=hi_s, x0=x0_s, obj0=jnp.where(run, obj0, 0),
+                      fixed=(lo_s == hi_s) if fixed else None)
     sol = backends.get(backend).solve(kkt, problem, settings)
     x = jnp.where(run, sol.x, 0)
     y = jnp.where(run, sol.y, 0)
@@ -139,10 +141,11 @@ def _full_precision():
     return jax.default_matmul_precision("highest")
 
 
-def _options(dtype, tol, max_iter, backend, chunk, linalg, compact, restart):
+def _options(dtype, tol, max_iter, backend, chunk, linalg, compact, restart, refine=False):
     """Resolve the defaults of tol, max_iter, chunk and linalg (see ``solve_qp``): the call's
-    ``IPMSettings``, chunk and linalg."""
-    settings = IPMSettings(tol=tol, max_iter=max_iter, compact=compact, restart=restart).resolved(dtype, backend)
+    ``IPMSettings`` (with ``refine``), chunk and linalg."""
+    settings = IPMSettings(tol=tol, max_iter=max_iter, compact=compact, restart=restart, refine=refine)
+    settings = settings.resolved(dtype, backend)
     if chunk == "auto":
         chunk = settings.cpu_chunk if jax.default_backend() == "cpu" else None
     if linalg == "auto":
@@ -226,7 +229,10 @@ def solve_qp(
     cast = lambda a: jnp.asarray(a, dtype)  # noqa: E731
     P, q, A, b, C, l, u, lb, ub = map(cast, (P, q, A, b, C, l, u, lb, ub))
     x0 = None if x0 is None else cast(x0)
-    settings, chunk, linalg = _options(dtype, tol, max_iter, backend, chunk, linalg, compact, restart)
+    # the dense path refines every step: its active rows' multipliers carry the rounding of
+    # the Newton step times z/t (docs/qp.md, "Why 5 of 1,024 failed"); a solve costs little
+    # beside the factorisation of an (n, n) K formed from m rows
+    settings, chunk, linalg = _options(dtype, tol, max_iter, backend, chunk, linalg, compact, restart, refine=True)
 
     def one(P, q, A, b, C, l, u, lb, ub, x0):
         lo, hi = jnp.concatenate([l, lb]), jnp.concatenate([u, ub])
@@ -238,7 +244,8 @@ def solve_qp(
         eye = jnp.eye(n, dtype=dtype)
         P_s, C_s = jnp.where(ok, P, eye), jnp.where(ok, C, 0)
         kkt = Dense(P_s, C_s, linalg, settings.rel_reg)
-        x, y, zc, status, it, pres, dres, obj = _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, backend, settings)
+        x, y, zc, status, it, pres, dres, obj = _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, backend, settings,
+                                                            fixed=True)
         m = l.shape[0]
         return QPResult(x, status, it, pres, dres, obj, y, zc[:m], zc[m:])
 

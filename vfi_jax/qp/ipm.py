@@ -7,6 +7,12 @@ equalities are regularised, [K Aᵀ; A −δI], so dy = (A dx − r)/δ and a si
 of K + AᵀA/δ solves the Newton system (an inexact Newton step: the residuals are exact, so
 the iterates still converge to the solution of the unregularised problem).
 
+Rows with lo = hi (``Problem.fixed``) are equalities, not two sides: a box of zero width has
+no interior, so their slacks would be driven to 0 with weights z/t growing without bound
+(past 1e18 once the primal residual is 1e-17), which spoils the dual residual (docs/qp.md,
+"Why 5 of 1,024 failed"). They are regularised as the equalities A x = b are: weight 1/δ in
+K and a signed multiplier dy_g = (G dx + r_f)/δ.
+
 ``IPM`` is one problem's method: its data, computed once, and the functions of an iteration
 (``start``, ``active``, ``step``, ``finish``) on an ``IPMState``, the loop's carry. Both
 are pytrees, so the loop (``solve``) takes the ``IPM`` as its operand and the state as its
@@ -35,6 +41,8 @@ class Iterate:
     x: (N,) primal variables. y: (p,) equality multipliers.
     z_u, z_l: (m + N,) multipliers of the upper and lower sides of the rows (0 where absent).
     t_u, t_l: (m + N,) their slacks, hi − g(x) and g(x) − lo at convergence (1 where absent).
+    y_g: (m + N,) signed multipliers of the fixed rows (0 elsewhere), or None without fixed
+      rows; on a fixed row both sides are absent.
     """
 
     x: jax.Array
@@ -43,10 +51,12 @@ class Iterate:
     z_l: jax.Array
     t_u: jax.Array
     t_l: jax.Array
+    y_g: jax.Array | None = None
 
-    def leaves(self):
-        """The six arrays, in field order."""
-        return self.x, self.y, self.z_u, self.z_l, self.t_u, self.t_l
+    def signed(self):
+        """(m + N,) the rows' signed multipliers, z_u − z_l (+ y_g)."""
+        zc = self.z_u - self.z_l
+        return zc if self.y_g is None else zc + self.y_g
 
 
 @jax.tree_util.register_dataclass
@@ -60,6 +70,7 @@ class Residuals:
     gap: () complementarity Σ t z over both sides.
     status: () int32: SOLVED, PRIMAL_INFEASIBLE, DUAL_INFEASIBLE or MAX_ITER (not final),
       after a step also NUMERICAL_ERROR.
+    r_f: (m + N,) g − lo on the fixed rows (0 elsewhere), or None without fixed rows.
     """
 
     r_d: jax.Array
@@ -68,6 +79,7 @@ class Residuals:
     r_l: jax.Array
     gap: jax.Array
     status: jax.Array
+    r_f: jax.Array | None = None
 
 
 @jax.tree_util.register_dataclass
@@ -113,13 +125,13 @@ def select(pred, new, old):
 def _add(state, step, alpha=None):
     """state + alpha·step (state + step for alpha None), field by field."""
     if alpha is None:
-        return Iterate(*(v + dv for v, dv in zip(state.leaves(), step.leaves())))
-    return Iterate(*(v + alpha * dv for v, dv in zip(state.leaves(), step.leaves())))
+        return jax.tree_util.tree_map(lambda v, dv: v + dv, state, step)
+    return jax.tree_util.tree_map(lambda v, dv: v + alpha * dv, state, step)
 
 
 @functools.partial(
     jax.tree_util.register_dataclass,
-    data_fields=["kkt", "q", "A", "b", "obj0", "up", "dn", "hi0", "lo0", "n_act", "q_scale"],
+    data_fields=["kkt", "q", "A", "b", "obj0", "up", "dn", "hi0", "lo0", "n_act", "q_scale", "fix", "c0"],
     meta_fields=["settings", "robust"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -128,10 +140,13 @@ class IPM:
 
     kkt: a Newton-matrix structure (``kkt.Dense`` or ``kkt.Posture``) for one problem in R^N.
     q: (N,), A: (p, N), b: (p,), obj0: () as in ``kkt.Problem``.
-    up, dn: (m + N,) bool, the finite upper and lower sides; hi0, lo0: (m + N,) the bounds,
-      0 where absent. n_act: () the number of finite sides (at least 1).
+    up, dn: (m + N,) bool, the finite upper and lower sides that are inequalities (not on a
+      fixed row); hi0, lo0: (m + N,) the bounds, 0 where absent. n_act: () the number of
+      those sides (at least 1).
     q_scale: () max(ε, ‖q‖∞), the floor of the dual residual's scale (ε, not 1: tiny
       problems stay accurate).
+    fix: (m + N,) bool, the fixed rows (``Problem.fixed``), or None; c0: (m + N,) their
+      value lo = hi (0 elsewhere), or None.
     settings: the resolved ``IPMSettings`` (static).
     robust: (static; the restart of the XLA backend) each step adds one round of iterative
       refinement (``refined``) and one Gondzio corrector (``centred``), two more solves with
@@ -149,6 +164,8 @@ class IPM:
     lo0: jax.Array
     n_act: jax.Array
     q_scale: jax.Array
+    fix: jax.Array | None
+    c0: jax.Array | None
     settings: IPMSettings
     robust: bool = False
 
@@ -156,12 +173,17 @@ class IPM:
     def create(cls, kkt, problem: Problem, settings: IPMSettings) -> IPM:
         """The method for ``problem`` (its x0 is used by ``start``) with Newton structure
         ``kkt`` and resolved ``settings``."""
-        q, lo, hi = problem.q, problem.lo, problem.hi
+        q, lo, hi, fix = problem.q, problem.lo, problem.hi, problem.fixed
         up, dn = jnp.isfinite(hi), jnp.isfinite(lo)
+        hi0, lo0 = jnp.where(up, hi, 0), jnp.where(dn, lo, 0)
+        c0 = None
+        if fix is not None:
+            fix = fix & up & dn
+            up, dn, c0 = up & ~fix, dn & ~fix, jnp.where(fix, lo0, 0)
         return cls(
             kkt=kkt, q=q, A=problem.A, b=problem.b, obj0=jnp.asarray(problem.obj0, q.dtype), up=up, dn=dn,
-            hi0=jnp.where(up, hi, 0), lo0=jnp.where(dn, lo, 0), n_act=jnp.maximum(jnp.sum(up) + jnp.sum(dn), 1),
-            q_scale=jnp.maximum(jnp.finfo(q.dtype).eps, inf_norm(q)), settings=settings,
+            hi0=hi0, lo0=lo0, n_act=jnp.maximum(jnp.sum(up) + jnp.sum(dn), 1),
+            q_scale=jnp.maximum(jnp.finfo(q.dtype).eps, inf_norm(q)), fix=fix, c0=c0, settings=settings,
         )
 
     # constants of the dtype and settings (Python or NumPy scalars, computed when traced)
@@ -196,10 +218,15 @@ class IPM:
         """The rows g(x) = [C x; x]: (N,) → (m + N,)."""
         return jnp.concatenate([self.kkt.Cx(x), x])
 
+    def weights(self, it: Iterate):
+        """(m + N,) the rows' weights in K: Z/T on the inequality sides, 1/δ on fixed rows."""
+        d = jnp.where(self.up, it.z_u / it.t_u, 0) + jnp.where(self.dn, it.z_l / it.t_l, 0)
+        return d if self.fix is None else d + jnp.where(self.fix, 1 / self.delta, 0)
+
     def factor(self, d, shift=0.0):
         """[K Aᵀ; A −δI] [dx; dy] = [r1 − Gᵀw; r2] by (K + AᵀA/δ) dx = r1 − Gᵀw + Aᵀr2/δ and
-        dy = (A dx − r2)/δ; d: (m + N,) weights Z/T. Returns solve(r1 (N,), w (m + N,),
-        r2 (p,)) = (dx, dy, G-rows of dx)."""
+        dy = (A dx − r2)/δ; d: (m + N,) weights (``weights``). Returns solve(r1 (N,),
+        w (m + N,), r2 (p,)) = (dx, dy, G-rows of dx)."""
         m, A, delta = self.m, self.A, self.delta
         solve_k = self.kkt.factor(d[:m], d[m:], self.reg, A / jnp.sqrt(delta), shift)
 
@@ -214,10 +241,10 @@ class IPM:
         kkt, q, A, b, m = self.kkt, self.q, self.A, self.b, self.m
         tol, tol_inf = self.settings.tol, self.settings.tol_inf()
         assert tol is not None  # resolved settings
-        up, dn, hi0, lo0 = self.up, self.dn, self.hi0, self.lo0
-        x, y, zu, zl, tu, tl = it.leaves()
+        up, dn, hi0, lo0, fix = self.up, self.dn, self.hi0, self.lo0, self.fix
+        x, y, zu, zl, tu, tl = it.x, it.y, it.z_u, it.z_l, it.t_u, it.t_l
         gx, Px = self.g(x), kkt.Px(x)
-        zc = zu - zl
+        zc = it.signed()
         ATy, CTz = A.T @ y, kkt.CTz(zc[:m])
         ray = ATy + CTz + zc[m:]  # Aᵀy + Gᵀz
         r_d = Px + q + ray
@@ -225,7 +252,10 @@ class IPM:
         r_e = Ax - b
         r_u = jnp.where(up, gx + tu - hi0, 0)
         r_l = jnp.where(dn, gx - tl - lo0, 0)
+        r_f = None if fix is None else jnp.where(fix, gx - self.c0, 0)
         pres = jnp.maximum(inf_norm(r_e), jnp.maximum(inf_norm(r_u), inf_norm(r_l)))
+        if fix is not None:
+            pres = jnp.maximum(pres, inf_norm(r_f))
         dres = inf_norm(r_d)
         gap = jnp.sum(tu * zu) + jnp.sum(tl * zl)
         obj = 0.5 * x @ Px + q @ x + self.obj0
@@ -239,12 +269,17 @@ class IPM:
         # primal infeasibility: a dual ray, Aᵀy + Gᵀz ≈ 0, z ≥ 0, bᵀy + hᵀz < 0
         z_norm = jnp.maximum(inf_norm(y), jnp.maximum(jnp.max(zu), jnp.max(zl)))
         support = b @ y + hi0 @ zu - lo0 @ zl
+        if fix is not None:
+            assert self.c0 is not None and it.y_g is not None  # with fix, as create and start make them
+            z_norm = jnp.maximum(z_norm, inf_norm(it.y_g))
+            support = support + self.c0 @ it.y_g
         p_inf = (pres > tol) & (inf_norm(ray) <= tol_inf * z_norm) & (support < -tol_inf * z_norm)
         # dual infeasibility: a primal ray, Px ≈ 0, Ax ≈ 0, Gx ≤ 0 on the finite sides, qᵀx < 0
         x_norm = inf_norm(x)
+        up_g, dn_g = (up, dn) if fix is None else (up | fix, dn | fix)  # a fixed row bounds both ways
         rise = jnp.maximum(
-            jnp.max(jnp.where(up, gx, -jnp.inf), initial=-jnp.inf),
-            jnp.max(jnp.where(dn, -gx, -jnp.inf), initial=-jnp.inf),
+            jnp.max(jnp.where(up_g, gx, -jnp.inf), initial=-jnp.inf),
+            jnp.max(jnp.where(dn_g, -gx, -jnp.inf), initial=-jnp.inf),
         )
         d_inf = (
             ~d_ok
@@ -258,21 +293,25 @@ class IPM:
             Status.SOLVED,
             jnp.where(p_inf, Status.PRIMAL_INFEASIBLE, jnp.where(d_inf, Status.DUAL_INFEASIBLE, Status.MAX_ITER)),
         ).astype(jnp.int32)
-        return Residuals(r_d=r_d, r_e=r_e, r_u=r_u, r_l=r_l, gap=gap, status=status)
+        return Residuals(r_d=r_d, r_e=r_e, r_u=r_u, r_l=r_l, gap=gap, status=status, r_f=r_f)
 
     def newton(self, it: Iterate, res: Residuals, solve, rc_u, rc_l):
         """Newton step (an ``Iterate`` of increments) for residuals res and complementarity
-        targets rc_u, rc_l (m + N,) (Z dt + T dz = rc), and its largest feasible length."""
-        up, dn = self.up, self.dn
+        targets rc_u, rc_l (m + N,) (Z dt + T dz = rc), and its largest feasible length. A
+        fixed row's multiplier takes dy_g = (G dx + r_f)/δ (regularised as A x = b is)."""
+        up, dn, fix = self.up, self.dn, self.fix
         zu, zl, tu, tl = it.z_u, it.z_l, it.t_u, it.t_l
         r_d, r_e, r_u, r_l = res.r_d, res.r_e, res.r_u, res.r_l
         w = jnp.where(up, (rc_u + zu * r_u) / tu, 0) - jnp.where(dn, (rc_l - zl * r_l) / tl, 0)
+        if fix is not None:
+            w = w + jnp.where(fix, res.r_f / self.delta, 0)
         dx, dy, dg = solve(-r_d, w, -r_e)
         dtu = jnp.where(up, -r_u - dg, 0)
         dtl = jnp.where(dn, r_l + dg, 0)
         dzu = jnp.where(up, (rc_u - zu * dtu) / tu, 0)
         dzl = jnp.where(dn, (rc_l - zl * dtl) / tl, 0)
-        step = Iterate(dx, dy, dzu, dzl, dtu, dtl)
+        dyg = None if fix is None else jnp.where(fix, (dg + res.r_f) / self.delta, 0)
+        step = Iterate(dx, dy, dzu, dzl, dtu, dtl, dyg)
         return step, self.max_step(it, step)
 
     def max_step(self, it: Iterate, step: Iterate):
@@ -289,10 +328,11 @@ class IPM:
         the multipliers of active rows, dz = (r_c − z dt)/t, carry the rounding of G dx
         times z/t ≈ 1e14 (docs/qp.md, "The slow tail")."""
         m = self.m
-        dzc = step.z_u - step.z_l
+        dzc = step.signed()
         r = self.kkt.Px(step.x) + self.A.T @ step.y + self.kkt.CTz(dzc[:m]) + dzc[m:] + res.r_d
         zero_g, zero_e = jnp.zeros_like(res.r_u), jnp.zeros_like(res.r_e)
-        res1 = dataclasses.replace(res, r_d=r, r_e=zero_e, r_u=zero_g, r_l=zero_g)
+        zero_f = None if res.r_f is None else zero_g
+        res1 = dataclasses.replace(res, r_d=r, r_e=zero_e, r_u=zero_g, r_l=zero_g, r_f=zero_f)
         fix, _ = self.newton(it, res1, solve, zero_g, zero_g)
         step = _add(step, fix)
         return step, self.max_step(it, step)
@@ -311,7 +351,8 @@ class IPM:
             return jnp.where(mask, push, 0.0)
 
         zero_g, zero_e = jnp.zeros_like(it.t_u), jnp.zeros_like(self.b)
-        res0 = dataclasses.replace(res, r_d=jnp.zeros_like(self.q), r_e=zero_e, r_u=zero_g, r_l=zero_g)
+        zero_f = None if res.r_f is None else zero_g
+        res0 = dataclasses.replace(res, r_d=jnp.zeros_like(self.q), r_e=zero_e, r_u=zero_g, r_l=zero_g, r_f=zero_f)
         fix, _ = self.newton(it, res0, solve, pull(it.t_u, step.t_u, it.z_u, step.z_u, up),
                              pull(it.t_l, step.t_l, it.z_l, step.z_l, dn))
         new = _add(step, fix)
@@ -321,10 +362,11 @@ class IPM:
 
     def start(self, x0) -> IPMState:
         """The first state: x minimises ½xᵀ(P + GᵀG)x + qᵀx on Ax = b (x0 None: cold) or is
-        x0 (N,) (warm); slacks at least θ, multipliers θ²/t."""
-        up, dn, dtype = self.up, self.dn, self.dtype
+        x0 (N,) (warm); slacks at least θ, multipliers θ²/t (a fixed row's multiplier 0)."""
+        up, dn, fix, dtype = self.up, self.dn, self.fix, self.dtype
         if x0 is None:
-            solve = self.factor(up.astype(dtype) + dn.astype(dtype))
+            ones = up.astype(dtype) + dn.astype(dtype)
+            solve = self.factor(ones if fix is None else ones + 2 * fix.astype(dtype))
             x, _, _ = solve(-self.q, jnp.zeros(up.shape, dtype), self.b)
         else:
             x = x0
@@ -334,7 +376,8 @@ class IPM:
         tl = jnp.where(dn, jnp.maximum(gx - self.lo0, theta), 1)
         zu = jnp.where(up, theta**2 / tu, 0)
         zl = jnp.where(dn, theta**2 / tl, 0)
-        it = Iterate(x, jnp.zeros(self.b.shape, dtype), zu, zl, tu, tl)
+        y_g = None if fix is None else jnp.zeros(up.shape, dtype)
+        it = Iterate(x, jnp.zeros(self.b.shape, dtype), zu, zl, tu, tl, y_g)
         res = self.residuals(it)
         return IPMState(iterate=it, residuals=res, iterations=jnp.int32(0), done=res.status != Status.MAX_ITER,
                         shift=jnp.zeros((), dtype), saved=it, failed=jnp.zeros((), bool))
@@ -349,7 +392,7 @@ class IPM:
         it, res, shift, settings = state.iterate, state.residuals, state.shift, self.settings
         up, dn, eps = self.up, self.dn, self.eps
         zu, zl, tu, tl = it.z_u, it.z_l, it.t_u, it.t_l
-        solve = self.factor(jnp.where(up, zu / tu, 0) + jnp.where(dn, zl / tl, 0), shift)
+        solve = self.factor(self.weights(it), shift)
         mu = res.gap / self.n_act
         # predictor (affine scaling), then Mehrotra's centring σ = (μ_aff / μ)³
         aff, a_aff = self.newton(it, res, solve, -tu * zu, -tl * zl)
@@ -363,8 +406,9 @@ class IPM:
         rc_u = jnp.where(up, -tu * zu + sigma * mu - aff.t_u * aff.z_u, 0)
         rc_l = jnp.where(dn, -tl * zl + sigma * mu - aff.t_l * aff.z_l, 0)
         step, a_max = self.newton(it, res, solve, rc_u, rc_l)
-        if self.robust:  # the restart's steps (the XLA backend's ``restart``)
+        if self.robust or settings.refine:  # the restart's steps (``restart``), or ``refine``
             step, a_max = self.refined(it, res, solve, step)
+        if self.robust:
             step, a_max = self.centred(it, res, solve, step, a_max, sigma * mu)
         alpha = jnp.minimum(1.0, settings.step_fraction * a_max)
         new = _add(it, step, alpha)
@@ -378,7 +422,7 @@ class IPM:
         # 2e-11 in every step stalls a 6-variable QP at MAX_ITER that solves in 9 without).
         # The retries are speculative: the iterate before the first failure is kept
         # (``saved``) and returned by ``finish`` unless they end with a final status.
-        finite = jnp.isfinite(sum(jnp.sum(v) for v in new.leaves()) + jnp.sum(new_res.r_d))
+        finite = jnp.isfinite(sum(jnp.sum(v) for v in jax.tree_util.tree_leaves(new)) + jnp.sum(new_res.r_d))
         first_failure = ~finite & ~state.failed
         saved = select(first_failure, it, state.saved)
         failed = jnp.where(first_failure, jnp.ones((), bool), state.failed)
@@ -403,6 +447,8 @@ class IPM:
         revert = state.failed & unfinished
         it = select(revert, state.saved, state.iterate)
         x, y, zu, zl = it.x, it.y, it.z_u, it.z_l
+        if it.y_g is not None:  # a fixed row's multiplier is one side's
+            zu, zl = zu + jnp.maximum(it.y_g, 0), zl + jnp.maximum(-it.y_g, 0)
         finite = all_finite(x, y, zu, zl)
         status = jnp.where(finite & ~revert, status, Status.NUMERICAL_ERROR).astype(jnp.int32)
         x, y, zu, zl = (jnp.where(finite, v, 0) for v in (x, y, zu, zl))

@@ -46,6 +46,9 @@ class Problem:
     lo, hi: (m + N,) bounds of the rows g(x) = [C x; x], ±inf where a side is absent.
     x0: (N,) warm start, or None (a cold start).
     obj0: () constant of the objective (the relative complementarity test includes it).
+    fixed: (m + N,) bool, rows with lo = hi that the interior point solves as equalities
+      (``vfi_jax.qp.ipm``: a box of zero width has no interior), or None: every finite side
+      is an inequality (the posture QP, whose kernels have no fixed rows).
     """
 
     q: jax.Array
@@ -55,6 +58,7 @@ class Problem:
     hi: jax.Array
     x0: jax.Array | None
     obj0: jax.Array
+    fixed: jax.Array | None = None
 
 
 @jax.tree_util.register_dataclass

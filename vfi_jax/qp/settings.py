@@ -28,6 +28,8 @@ class IPMSettings:
       max_iter: iteration cap (a retried step counts); None: the backend's default.
       compact: gather unfinished lanes of a vmapped batch as the others finish (XLA path).
       restart: solve a lane stopped by the cap once more with the robust steps (XLA path).
+      refine: every step adds one round of iterative refinement of the dual equation
+        (XLA path; ``solve_qp`` turns it on: docs/qp.md, "Why 5 of 1,024 failed").
 
     Defaults of a call:
       tol_float64, tol_float32: ``tol`` for float64 / float32 inputs (interior point).
@@ -55,6 +57,7 @@ class IPMSettings:
     max_iter: int | None = None
     compact: bool = True
     restart: bool = False
+    refine: bool = False
     tol_float64: float = 1e-9  # measured: violation ≤ 1e-9, objective gap ≤ 1e-9 relative
     tol_float32: float = 1e-4  # measured on SOLVED lanes: violation ≤ 1e-4, gap ≤ 1e-3
     max_iter_ipm: int = 50
