@@ -8,7 +8,7 @@ on every row; slack boxes of exactly the slack a row needs, [0, 0] on hard rows)
 seed it prints the statuses by name, the iteration distribution, and against Clarabel
 (qpsolvers, tolerances 1e-12) every problem's violation and objective gap; a problem that is
 not SOLVED is listed with Clarabel's answer, so a failure on a solvable problem is shown as
-one. Writes JSON with the machine and versions (docs/qp.md, "Why 5 of 1,024 failed").
+one. Writes JSON with the machine and versions (docs/qp.md, "Why 13 of 3,072 failed").
 """
 
 from __future__ import annotations

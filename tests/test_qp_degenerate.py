@@ -153,7 +153,7 @@ def test_degenerate_qps_match_clarabel(linalg, seed):
 def test_fixed_slack_boxes_of_the_posture_family():
     """The 13 problems of 3 × 1,024 (scripts/qp_robustness.py, seeds 0–2) that ended MAX_ITER
     through the dense path before rows with lo = hi were solved as equalities and the dense
-    path's steps refined (docs/qp.md, "Why 5 of 1,024 failed"): all SOLVED, to Clarabel's
+    path's steps refined (docs/qp.md, "Why 13 of 3,072 failed"): all SOLVED, to Clarabel's
     objective."""
     picks = {0: [393, 413, 533, 815, 928, 984], 1: [30], 2: [26, 383, 425, 467, 701, 705]}
     problems = []

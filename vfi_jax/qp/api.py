@@ -230,7 +230,7 @@ def solve_qp(
     P, q, A, b, C, l, u, lb, ub = map(cast, (P, q, A, b, C, l, u, lb, ub))
     x0 = None if x0 is None else cast(x0)
     # the dense path refines every step: its active rows' multipliers carry the rounding of
-    # the Newton step times z/t (docs/qp.md, "Why 5 of 1,024 failed"); a solve costs little
+    # the Newton step times z/t (docs/qp.md, "Why 13 of 3,072 failed"); a solve costs little
     # beside the factorisation of an (n, n) K formed from m rows
     settings, chunk, linalg = _options(dtype, tol, max_iter, backend, chunk, linalg, compact, restart, refine=True)
 

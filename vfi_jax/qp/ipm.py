@@ -10,7 +10,7 @@ the iterates still converge to the solution of the unregularised problem).
 Rows with lo = hi (``Problem.fixed``) are equalities, not two sides: a box of zero width has
 no interior, so their slacks would be driven to 0 with weights z/t growing without bound
 (past 1e18 once the primal residual is 1e-17), which spoils the dual residual (docs/qp.md,
-"Why 5 of 1,024 failed"). They are regularised as the equalities A x = b are: weight 1/δ in
+"Why 13 of 3,072 failed"). They are regularised as the equalities A x = b are: weight 1/δ in
 K and a signed multiplier dy_g = (G dx + r_f)/δ.
 
 ``IPM`` is one problem's method: its data, computed once, and the functions of an iteration

@@ -29,7 +29,7 @@ class IPMSettings:
       compact: gather unfinished lanes of a vmapped batch as the others finish (XLA path).
       restart: solve a lane stopped by the cap once more with the robust steps (XLA path).
       refine: every step adds one round of iterative refinement of the dual equation
-        (XLA path; ``solve_qp`` turns it on: docs/qp.md, "Why 5 of 1,024 failed").
+        (XLA path; ``solve_qp`` turns it on: docs/qp.md, "Why 13 of 3,072 failed").
 
     Defaults of a call:
       tol_float64, tol_float32: ``tol`` for float64 / float32 inputs (interior point).
