@@ -24,11 +24,12 @@ LAYERS: list[tuple[str, ...]] = [
     ("vfi_jax.posture",),
     ("vfi_jax.scenario", "vfi_jax.plan", "vfi_jax.scenes"),
     ("vfi_jax.config.robot", "vfi_jax.config.planner", "vfi_jax.config.scenario"),
-    ("vfi_jax.planner", "vfi_jax.pool", "vfi_jax.sim"),
+    ("vfi_jax.planner", "vfi_jax.pool", "vfi_jax.sim", "vfi_jax.baselines"),
     ("vfi_jax.cli", "vfi_jax.plot", "vfi_jax.stats", "vfi_jax.runs", "vfi_jax.api", "vfi_jax"),
 ]
-APART = [("vfi_jax.planner", "vfi_jax.sim"), ("vfi_jax.pool", "vfi_jax.sim")]  # same layer, never importing each other
-# (vfi_jax.pool imports the planner beside it: it drives the planner's pieces)
+APART = [("vfi_jax.planner", "vfi_jax.sim"), ("vfi_jax.pool", "vfi_jax.sim"),
+         ("vfi_jax.baselines", "vfi_jax.sim")]  # same layer, never importing each other
+# (vfi_jax.pool imports the planner beside it: it drives the planner's pieces; so does vfi_jax.baselines)
 
 
 def _module_name(path: Path) -> str:
