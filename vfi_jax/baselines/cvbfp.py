@@ -34,10 +34,10 @@ The NLP (one per call; q the variable, q_ref the parent's witness)
                 d(p_F, π_con) = 0       place: the foot centre on the surface's foot plane
                 −(d(p_F, π_b) + m_patch) ≥ 0   place: inside the patch, ∀ π_b ∈ Π_bound (cf. 15)
                 d(p_F, π_lift) − h_lift ≥ 0    lift: the foot clear of its surface
-                −(⟨p_C, n_k⟩ − d_k + m_bal) ≥ 0   CoM in the support prism without the FOI (cf. 10)
-                d(t_j, π_O) − ρ_j − d_safe ≥ 0    robot points vs. obstacle faces Π_obj (cf. 8)
-                ‖p_a − p_b‖² − ρ_ff² ≥ 0          feet apart (cf. 9)
-                ⟨R(r) e_k, R(r_des) e_k⟩ − cos φ_max ≥ 0, k = x, y, z   torso tilt (cf. 14)
+                −(⟨p_C, n_k⟩ − d_k + m_bal + b_d) ≥ 0   CoM in the support prism without the FOI (cf. 10)
+                d(t_j, π_O) − ρ_j − d_safe − b_d ≥ 0    robot points vs. obstacle faces Π_obj (cf. 8)
+                ‖p_a − p_b‖² − (ρ_ff + b_d)² ≥ 0        feet apart (cf. 9)
+                ⟨R(r) e_k, R(r_des(p)) e_k⟩ − cos(φ_max − b_φ) ≥ 0, k = x, y, z   torso tilt (cf. 14)
                 −⟨p_F − p_B, x_T⟩ ≥ 0        place: not ahead of the blocking foot (cf. 16)
                 ‖p_F − p_j‖² − s² ≥ 0        siblings: away from earlier placements
                 q_min + b_d ≤ θ ≤ q_max − b_d   joint limits as bounds (cf. 13)
@@ -45,7 +45,12 @@ The NLP (one per call; q the variable, q_ref the parent's witness)
 Φ_var is the part of the node potential the call can change: the torso's remaining guide
 length times ``search.torso_weight``, plus (place) the FOI's remaining guide length. The
 values of every margin are the posture generator's (``PostureParams``: d_safe, foot_d_safe,
-balance_margin, tilt_max, b_d, foot_clearance), so both planners answer one problem. The
+balance_margin, tilt_max, b_d, foot_clearance), so both planners answer one problem, and every
+inequality keeps the generator's buffer b_d (tilt: b_φ = ``tilt_buffer``), its inflated
+boundaries of eqs. (3)–(4): without it a witness at a bound fails the VFI generator's start
+check by round-off (measured: flat_ground witnesses at the tilt bound were ``INVALID_START``
+by 3e-9 for :func:`executable_steps`). r_des(p) is the guide's orientation at the torso's
+position (``guide.desired_orientation``, no gradient), as the generator's. The
 obstacle faces Π_obj(q) that apply to each robot point are taken at q_ref and frozen during
 the solve (the activation is discrete); the solution is checked with the faces active at it.
 Values and Jacobians are one jitted JAX function (forward kinematics of
@@ -148,7 +153,7 @@ class NlpData:
     foot_plane (8,): π of foot centres on the target surface (place) or on the FOI's current
     surface (lift). bounds (V, 8): Π_bound of the target patch. polygon (M, 8): support
     prism planes without the FOI (outward normals). guide_foot (W, 3), n_foot (): the FOI's
-    guide; guide_torso (W, 3), n_torso (): the torso's. r_des (4,): desired torso rotation.
+    guide; guide_torso (W, 3), n_torso (): the torso's.
     blocker (3,): the blocking foot's centre. avoid (MAX_SIBLINGS, 3): earlier placements.
     """
 
@@ -163,7 +168,6 @@ class NlpData:
     n_foot: jax.Array
     guide_torso: jax.Array
     n_torso: jax.Array
-    r_des: jax.Array
     blocker: jax.Array
     avoid: jax.Array
 
@@ -260,10 +264,9 @@ def _applying_faces(problem: pm.Problem, q):
 
 
 _feet = jax.jit(lambda robot, q: forward_kinematics(robot, q).feet)  # (6, 3) foot centres of q (25,)
-_desired_orientation = jax.jit(desired_orientation)
 
 
-def _objective(problem: pm.Problem, x, data: NlpData, torso_weight: float, reg_weight: float):
+def _objective(problem: pm.Problem, x, data: NlpData, torso_weight, reg_weight):
     """Φ_var(q) + w_reg ‖q − q_ref‖² (m), the NLP's objective (module docstring)."""
     kin = forward_kinematics(problem.robot, x)
     foot_left = remaining_length(kin.feet[data.foot], data.guide_foot, data.n_foot)
@@ -272,8 +275,7 @@ def _objective(problem: pm.Problem, x, data: NlpData, torso_weight: float, reg_w
             + reg_weight * jnp.sum((x - data.q_ref) ** 2))
 
 
-def _constraints(problem: pm.Problem, x, data: NlpData, patch_margin: float, lift_height: float,
-                 spacing: float):
+def _constraints(problem: pm.Problem, x, data: NlpData, patch_margin, lift_height, spacing):
     """(equalities (20,) = 0, inequalities (K,) ≥ 0) of the NLP at x (25,), every row; the
     masks of :class:`Nlp` pick the ones that apply."""
     p, robot, env = problem.params, problem.robot, problem.env
@@ -283,15 +285,17 @@ def _constraints(problem: pm.Problem, x, data: NlpData, patch_margin: float, lif
     d_F = plane_distance(p_F, data.foot_plane)
     eq = jnp.concatenate([jnp.sum(r**2, keepdims=True) - 1.0, (kin.feet - data.targets).ravel(), d_F[None]])
 
-    balance = -(plane_distance(kin.com[None], data.polygon) + p.balance_margin)  # (M,) eq. (10)
+    b = p.b_d  # every inequality keeps the VFI generator's buffer: its witnesses pass that generator's check
+    balance = -(plane_distance(kin.com[None], data.polygon) + p.balance_margin + b)  # (M,) eq. (10)
     pts, rad, dsafe = _collision_points(robot, kin, p)
-    collision = (plane_distance(pts[:, None, :], env.obstacles[None]) - rad[:, None] - dsafe[:, None]).ravel()
+    collision = (plane_distance(pts[:, None, :], env.obstacles[None]) - rad[:, None] - dsafe[:, None] - b).ravel()
     ia, ib = np.triu_indices(robot.n_legs, 1)
-    rho = 2.0 * jnp.max(robot.foot_radius) + p.foot_clearance
+    rho = 2.0 * jnp.max(robot.foot_radius) + p.foot_clearance + b
     feet_apart = jnp.sum((kin.feet[ia] - kin.feet[ib]) ** 2, -1) - rho**2  # eq. (9)
     axes = jnp.eye(3, dtype=x.dtype)
-    cos_tilt = jnp.sum(dq.rotate(r[None], axes) * dq.rotate(data.r_des[None], axes), -1) / jnp.sum(r**2)
-    tilt = cos_tilt - jnp.cos(p.tilt_max)  # eq. (14)
+    r_des = desired_orientation(problem.guide, x[POS])  # at the torso's position (no gradient), as eq. (14)
+    cos_tilt = jnp.sum(dq.rotate(r[None], axes) * dq.rotate(r_des[None], axes), -1) / jnp.sum(r**2)
+    tilt = cos_tilt - jnp.cos(p.tilt_max - p.tilt_buffer)  # eq. (14)
     boundary = -(plane_distance(p_F[None], data.bounds) + patch_margin)  # eq. (15)
     lift = (d_F - lift_height)[None]
     x_axis = dq.rotate(r, jnp.array([1.0, 0.0, 0.0], x.dtype)) / jnp.sum(r**2)
@@ -301,14 +305,23 @@ def _constraints(problem: pm.Problem, x, data: NlpData, patch_margin: float, lif
     return eq, ineq
 
 
-@jax.jit(static_argnames=("settings", "torso_weight"))
-def _evaluate(problem: pm.Problem, x, data: NlpData, settings: CvbfpSettings, torso_weight: float):
+def _coefficients(sc: scm.Scenario, settings: CvbfpSettings) -> jax.Array:
+    """The numbers of the NLP that are not per call, as a traced array (changing them
+    compiles nothing): [w_reg, m_patch, h_lift, s, torso weight]."""
+    return jnp.array([settings.reg_weight, settings.patch_margin, settings.lift_height, settings.sibling_spacing,
+                      sc.search.torso_weight], float)
+
+
+@jax.jit
+def _evaluate(problem: pm.Problem, x, data: NlpData, coefficients):
     """Objective, gradient (25,), equalities (20,) and their Jacobian (20, 25), inequalities
-    (K,) and their Jacobian (K, 25) at x — the solver's one evaluation."""
-    f, g = jax.value_and_grad(_objective, argnums=1)(problem, x, data, torso_weight, settings.reg_weight)
+    (K,) and their Jacobian (K, 25) at x — the solver's one evaluation; ``coefficients``
+    from :func:`_coefficients`."""
+    reg_weight, patch_margin, lift_height, spacing, torso_weight = coefficients
+    f, g = jax.value_and_grad(_objective, argnums=1)(problem, x, data, torso_weight, reg_weight)
 
     def cons(y):
-        return _constraints(problem, y, data, settings.patch_margin, settings.lift_height, settings.sibling_spacing)
+        return _constraints(problem, y, data, patch_margin, lift_height, spacing)
 
     (eq, ineq), (J_eq, J_in) = cons(x), jax.jacfwd(cons)(x)
     return f, g, eq, J_eq, ineq, J_in
@@ -360,7 +373,6 @@ def make_nlp(sc: scm.Scenario, q_ref, stance: dict, foot: int, polygon, surface:
         place=jnp.asarray(place), foot_plane=jnp.asarray(_foot_plane(sc, here, foot)),
         bounds=sc.env.bounds[here], polygon=jnp.asarray(polygon.planes),
         guide_foot=g.feet[foot], n_foot=g.n_feet_waypoints[foot], guide_torso=g.torso, n_torso=g.n_torso_waypoints,
-        r_des=_desired_orientation(g, jnp.asarray(q_ref)[POS]),
         blocker=jnp.asarray(stance["feet"][max(blocker, 0)], float),
         avoid=jnp.asarray(np.concatenate([avoid, np.zeros((MAX_SIBLINGS - len(avoid), 3))])),
     )
@@ -379,15 +391,14 @@ class _Evaluator:
     point's values cached (scipy asks for the objective and each constraint separately)."""
 
     def __init__(self, sc: scm.Scenario, nlp: Nlp, settings: CvbfpSettings):
-        self.sc, self.nlp, self.settings = sc, nlp, settings
+        self.sc, self.nlp, self.coefficients = sc, nlp, _coefficients(sc, settings)
         self.x: np.ndarray | None = None
         self.calls = 0
 
     def __call__(self, x):
         x = np.asarray(x, float)
         if self.x is None or not np.array_equal(x, self.x):
-            out = _evaluate(self.sc.problem, jnp.asarray(x), self.nlp.data, self.settings,
-                            float(self.sc.search.torso_weight))
+            out = _evaluate(self.sc.problem, jnp.asarray(x), self.nlp.data, self.coefficients)
             f, g, eq, J_eq, ineq, J_in = (np.asarray(v) for v in out)
             m, k = self.nlp.eq_mask, self.nlp.in_mask
             self.values = (float(f), g, eq[m], J_eq[m], ineq[k], J_in[k])
