@@ -481,8 +481,7 @@ class Witness:
     keys; a lifted foot has ``in_contact`` False and ``surface`` -1), the ``foot`` and
     ``surface`` of the call that made it (-1 at the root), ``kind`` ("root", "lift",
     "place"); a lift node keeps the support ``polygon`` without its foot; a place node its
-    sibling family ``family`` (the list of placements of its foot from its lift node on
-    its surface, shared by the siblings)."""
+    sibling ``family`` (shared by the siblings)."""
 
     q: np.ndarray
     stance: dict
@@ -490,7 +489,16 @@ class Witness:
     surface: int = -1
     kind: str = "root"
     polygon: object = None
-    family: list = field(default_factory=list)
+    family: _Family | None = None
+
+
+@dataclass
+class _Family:
+    """The placements (m, foot centres (3,)) of one foot from one lift node on one surface,
+    in the order generated; ``done`` once a sibling NLP failed or ``max_siblings`` were made."""
+
+    placements: list = field(default_factory=list)
+    done: bool = False
 
 
 @dataclass
@@ -638,17 +646,17 @@ def _search(sc, root, root_polys, counters, settings, timeout, budget, clock_sta
                 best = node
             if goal(node):
                 return PlanStatus.REACHED_GOAL, node
-        if w.kind == "place" and len(w.family) < settings.max_siblings:  # the next sibling first
+        fam = w.family
+        if fam is not None and not fam.done:  # a place node: its next sibling first
             if (s := stop()) is not None:
                 return s, best
             lift = node.parent
-            r = call(lift.data.q, lift.data.stance, w.foot, lift.data.polygon, w.surface, w.family)
+            r = call(lift.data.q, lift.data.stance, w.foot, lift.data.polygon, w.surface, fam.placements)
             if r.success:
                 st = _placed(sc, lift.data.stance, w.foot, w.surface, r.q)
-                w.family.append(st["feet"][w.foot])
-                push(_new_node(sc, r.q, st, lift, foot=w.foot, surface=w.surface, kind="place", family=w.family))
-            else:
-                w.family.extend([w.family[-1]] * (settings.max_siblings - len(w.family)))  # no more siblings
+                fam.placements.append(st["feet"][w.foot])
+                push(_new_node(sc, r.q, st, lift, foot=w.foot, surface=w.surface, kind="place", family=fam))
+            fam.done = not r.success or len(fam.placements) >= settings.max_siblings
         if w.kind != "lift" and node.depth // 2 >= sc.search.max_steps:
             cut = True
             continue
@@ -661,10 +669,10 @@ def _search(sc, root, root_polys, counters, settings, timeout, budget, clock_sta
                 r = call(w.q, w.stance, f, w.polygon, s)
                 if r.success:
                     placed = _placed(sc, w.stance, f, s, r.q)
-                    family = [placed["feet"][f]]
+                    family = _Family([placed["feet"][f]], done=settings.max_siblings <= 1)
                     push(_new_node(sc, r.q, placed, node, foot=f, surface=s, kind="place", family=family))
         else:  # lift every foot
-            polys = polys_cache.pop(id(node), None) or _polygons_without(sc, w.stance)
+            polys = polys_cache.pop(id(node)) if id(node) in polys_cache else _polygons_without(sc, w.stance)
             for f in range(6):
                 if (st := stop()) is not None:
                     return st, best
