@@ -56,17 +56,31 @@ the solve (the activation is discrete); the solution is checked with the faces a
 Values and Jacobians are one jitted JAX function (forward kinematics of
 :mod:`vfi_jax.robot`, ``jax.jacfwd``); the solver gets the active rows only.
 
-Solver (measured, ``scripts/cvbfp_solvers.py``; docs/cvbfp.md has the table)
----------------------------------------------------------------------------
-SLSQP (scipy), trust-constr (scipy) and IPOPT (cyipopt; ``pip install cyipopt`` builds no
-wheel here, the ``cyipopt-wheels`` build was measured from a side directory) on 60 flat_ground
-lift/place NLPs and 4 chimney_climbing floor-to-wall ones, 2-core VM: see
-docs/cvbfp.md. SLSQP solved as many as the best and was the fastest by a wide margin, with
-no extra dependency, so it is the default (``solver="slsqp"``); ``"trust-constr"`` and
-``"ipopt"`` (when cyipopt imports) remain selectable. A solution counts when it passes our
-own check — every constraint within ``feasibility_tol`` at the (renormalised) solution,
-the obstacle faces re-selected there — whatever the solver's message: an iteration cap on a
-feasible point is still a valid witness, and a "success" on an infeasible one is not.
+Solver (measured: ``scripts/cvbfp_solvers.py``, ``benchmarks/cvbfp_solvers*_cpu.json``)
+--------------------------------------------------------------------------------------
+64 NLPs — flat_ground seeds 0–4, each foot lifted from the start and placed again (60), and
+chimney_climbing's front feet lifted off the floor and placed on the walls (4) — from the
+same initial guesses, on the project's 2-core VM (AMD EPYC, shared: load average 5.5),
+OpenBLAS single-threaded; solved = our check passed:
+
+==============================================  ========  ===============  ==========
+solver                                          solved    median ms/solve  iterations
+==============================================  ========  ===============  ==========
+SLSQP (scipy), tol 1e-8, ≤ 200 iterations       64 / 64   127              32.7
+trust-constr (scipy, BFGS), ≤ 1,000 iterations  64 / 64   4,286            522
+IPOPT (cyipopt, L-BFGS Hessian), tol 1e-8       30 / 64   2,965            199 (cap)
+==============================================  ========  ===============  ==========
+
+IPOPT with tol 1e-6 and ≤ 500 iterations: 30 / 64 again, 11.7 s a solve (a busier machine).
+SLSQP solves every problem, 30× faster than the next, and needs nothing beyond scipy, so it
+is the default (``solver="slsqp"``); ``"trust-constr"`` and ``"ipopt"`` stay selectable
+(``pip install cyipopt`` builds no wheel here: it needs an IPOPT library; the binary
+``cyipopt-wheels`` build, installed into a side directory, was measured). A solution counts
+when it passes our own check — every constraint within ``feasibility_tol`` at the
+(renormalised) solution, the obstacle faces re-selected there — whatever the solver's
+message: an iteration cap on a feasible point is still a valid witness, and a "success" on
+an infeasible one is not. OpenBLAS's own threads, spinning on the 2 shared cores, made SLSQP
+3× slower: run with ``OPENBLAS_NUM_THREADS=1``.
 
 Statuses and budgets are RHCP's (:class:`vfi_jax.search.PlanStatus`): ``REACHED_GOAL``;
 ``TIMEOUT`` (``timeout_s`` of planning clock — wall time less the JIT compiles — checked
