@@ -64,7 +64,7 @@ def test_a_small_experiment_killed_midway_and_resumed(tmp_path):
     run again has every plan once, each line whole and with its fields, and the rerun of a
     finished experiment adds nothing."""
     out = tmp_path / "results.jsonl"
-    planners = ["rhcp-paper", "rhcp"] + (["cvbfp"] if _has_cvbfp() else [])
+    planners = ["rhcp-paper", "rhcp", "cvbfp"]
     args = [sys.executable, "-m", "vfi_jax.cli", "experiment", "--scenarios", "flat_ground",
             str(DATA / "flat_short.yaml"), "--planners", *planners, "--horizons", "1", "--n", "2",
             "--max-calls", "40", "--batches", "8,8,2", "--seed", "11", "--out", str(out), "-q"]
@@ -96,14 +96,6 @@ def test_a_small_experiment_killed_midway_and_resumed(tmp_path):
     again = subprocess.run(args, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and _lines(out) == rows
     assert f"0 plans to make, {len(expected)} in" in again.stderr
-
-
-def _has_cvbfp() -> bool:
-    try:
-        import vfi_jax.baselines.cvbfp  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 @pytest.mark.integration
