@@ -14,7 +14,8 @@ left out). A variant that leaves a scenario as default plans it (the scenario se
 already) is not planned again. A plan's budget is ``--max-calls`` posture calls (load-independent) and ``--timeout``.
 
 Columns per variant and scenario: plans that reached the goal, mean stance changes of
-those, mean posture calls and mean planning time (s, compile excluded) of all, statuses.
+those, mean posture calls and mean share of the pool's time (s, compile excluded) of all,
+statuses. ``--table FILE.json`` prints the table of an earlier run's JSON and plans nothing.
 """
 
 from __future__ import annotations
@@ -63,8 +64,8 @@ def summary(rows: list[dict]) -> list[dict]:
             "reached_goal": len(ok),
             "stance_changes_mean": float(np.mean([r["n_stance_changes"] for r in ok])) if ok else None,
             "posture_calls_mean": float(np.mean([r["n_posture_calls"] for r in ran])) if ran else None,
-            "planning_time_s_mean": float(np.mean([r["planning_time_s"] - r["compile_time_s"] for r in ran]))
-            if ran else None,
+            # a pooled plan's cost is its share of the pool's time (its own planning_time_s is latency)
+            "pool_share_s_mean": float(np.mean([r["pool_share_s"] for r in ran])) if ran else None,
             "statuses": sorted({r["status"] for r in rs}),
         })
     return table
@@ -81,7 +82,11 @@ def main():
     ap.add_argument("--batch", type=int, default=16, help="one batch size (one compile per variant and scenario)")
     ap.add_argument("--jsonl", default=None, help="append one line per plan, as it ends")
     ap.add_argument("--out", default="benchmarks/preset_effects.json")
+    ap.add_argument("--table", default=None, metavar="JSON", help="print the table of this earlier run and stop")
     a = ap.parse_args()
+    if a.table:
+        print_table(summary(json.loads(Path(a.table).read_text())["rows"]))
+        return
     budgets = {"max_posture_calls": a.max_calls, "timeout_s": a.timeout}
     with tempfile.TemporaryDirectory() as tmp:
         chosen = {k: v for k, v in variants(Path(tmp), a.horizon).items() if a.only is None or k in a.only}
@@ -112,14 +117,18 @@ def main():
               "rows": rows, "summary": table}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(result, indent=2) + "\n")
-    print("\n| variant | scenario | horizon | reached goal | stance changes | posture calls | planning s | statuses |")
+    print_table(table)
+    print(f"\nwrote {a.out}")
+
+
+def print_table(table: list[dict]) -> None:
+    print("\n| variant | scenario | horizon | reached goal | stance changes | posture calls | share s | statuses |")
     print("|---|---|---|---|---|---|---|---|")
     fmt = lambda x: "-" if x is None else f"{x:.1f}"  # noqa: E731
     for s in table:
         print(f"| {s['variant']} | {s['scenario']} | {s['horizon']} | {s['reached_goal']}/{s['plans']} | "
-              f"{fmt(s['stance_changes_mean'])} | {fmt(s['posture_calls_mean'])} | {fmt(s['planning_time_s_mean'])} | "
+              f"{fmt(s['stance_changes_mean'])} | {fmt(s['posture_calls_mean'])} | {fmt(s['pool_share_s_mean'])} | "
               f"{', '.join(s['statuses'])} |")
-    print(f"\nwrote {a.out}")
 
 
 if __name__ == "__main__":

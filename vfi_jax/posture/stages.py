@@ -15,6 +15,8 @@ is then in contact inside the patch.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
@@ -37,9 +39,11 @@ def _shift_error(call: Call, q):
 def _capped(e, grad_norm, speed):
     """Task error η_o x̃ (scalar) capped so that the point it moves (CoM, foot or torso)
     is asked for at most ``speed``: the minimum-norm point velocity solving
-    ∇x̃ · ṗ = −e has norm |e| / ‖∇x̃‖. ``speed`` +∞: no cap, e itself (the paper's task)."""
-    cap = jnp.where(jnp.isinf(speed), jnp.inf, speed * grad_norm)  # ∞ · 0 would be NaN
-    return jnp.sign(e) * jnp.minimum(jnp.abs(e), cap)
+    ∇x̃ · ṗ = −e has norm |e| / ‖∇x̃‖. ``speed`` (a static float) +∞: no cap, e itself (the
+    paper's task; ∞ · 0 would be NaN)."""
+    if math.isinf(speed):
+        return e
+    return jnp.sign(e) * jnp.minimum(jnp.abs(e), speed * grad_norm)
 
 
 def task(problem: Problem, call: Call, q, kin, jac, stage, inside, eta_o):
