@@ -156,3 +156,19 @@ def pytest_collection_modifyitems(config, items):
     the session's compilation cache (written by test_planner's flat fixture) instead of
     compiling it again (measured: the planning notebook 146 s first, 87 s after)."""
     items.sort(key=lambda item: "test_notebooks.py" in item.nodeid)
+
+
+def balanced(com_xy, points, normals, mu, cap, K=8):
+    """Oracle (scipy's HiGHS, independent of vfi_jax.support): is there a force distribution in
+    the linearised friction cones of ``contact_wrench_matrix``, each foot's normal force ≤ cap ·
+    m g, that holds the robot with its CoM at com_xy? (m g = 1)"""
+    import numpy as np
+    from scipy.optimize import linprog
+
+    W = contact_wrench_matrix(points, normals, mu, K)
+    # Σ f = ẑ and Σ p × f = −c × (−ẑ) = (c_y, −c_x, 0): forces and moments balance gravity
+    b = np.array([0, 0, 1.0, com_xy[1], -com_xy[0], 0.0])
+    A_ub = np.kron(np.eye(len(points)), np.ones(K)) if np.isfinite(cap) else None
+    b_ub = np.full(len(points), cap) if np.isfinite(cap) else None
+    r = linprog(np.zeros(W.shape[1]), A_ub=A_ub, b_ub=b_ub, A_eq=W, b_eq=b, bounds=(0, None), method="highs")
+    return r.status == 0

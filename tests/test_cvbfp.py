@@ -12,9 +12,8 @@ import jax
 import mujoco
 import numpy as np
 import pytest
-from scipy.optimize import linprog
 
-from conftest import contact_wrench_matrix
+from conftest import balanced
 from vfi_jax import planner as pl
 from vfi_jax import scenario as scm
 from vfi_jax.baselines import cvbfp as cv
@@ -26,7 +25,6 @@ from vfi_jax.robot import forward_kinematics
 from vfi_jax.search import Move, PlanStatus
 from vfi_jax.sim.mjcf import qpos_from_q, robot_to_mjcf
 
-K = 8  # friction-pyramid edges, the library's documented convention
 DEFAULT = cv.CvbfpSettings()
 
 
@@ -52,15 +50,6 @@ def _mujoco_feet_and_com(mj, robot, q):
     return feet, np.array(data.subtree_com[0])
 
 
-def _balanced(com_xy, points, normals, mu, cap):
-    """Is there a force distribution in the linearised friction cones (each foot's normal force
-    ≤ cap · m g) that holds the robot with its CoM at com_xy? (m g = 1; HiGHS)"""
-    W = contact_wrench_matrix(points, normals, mu, K)
-    b = np.array([0, 0, 1.0, com_xy[1], -com_xy[0], 0.0])
-    A_ub = np.kron(np.eye(len(points)), np.ones(K)) if np.isfinite(cap) else None
-    b_ub = np.full(len(points), cap) if np.isfinite(cap) else None
-    r = linprog(np.zeros(W.shape[1]), A_ub=A_ub, b_ub=b_ub, A_eq=W, b_eq=b, bounds=(0, None), method="highs")
-    return r.status == 0
 
 
 def _check_witness(sc, mj, q, stance, foot, held, lifted=False, placed=None, settings=DEFAULT):
@@ -86,7 +75,7 @@ def _check_witness(sc, mj, q, stance, foot, held, lifted=False, placed=None, set
     # balance: the held feet alone hold the robot with its CoM where MuJoCo puts it
     pts = stance["feet"][held] - radius[held, None] * stance["normals"][held]
     mu = p.friction_margin * np.array([sc.surfaces[k].friction for k in stance["surface"][held]])
-    assert _balanced(com[:2], pts, stance["normals"][held], mu, p.support.max_normal_force)
+    assert balanced(com[:2], pts, stance["normals"][held], mu, p.support.max_normal_force)
     # joint limits
     theta = q[7:]
     assert np.all(theta >= np.asarray(robot.joint_lower) - 1e-9)

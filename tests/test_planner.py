@@ -13,9 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
-from scipy.optimize import linprog
 
-from conftest import contact_wrench_matrix
+from conftest import balanced
 from vfi_jax import cli
 from vfi_jax import scenario as scm
 from vfi_jax.config import scenario as scfg
@@ -23,20 +22,6 @@ from vfi_jax.environment import boundary_planes
 from vfi_jax.plan import load_plan, save_plan
 from vfi_jax.planner import plan
 from vfi_jax.search import Move, PlanStatus
-
-K = 8  # friction-pyramid edges, the library's documented convention (docs/posture.md)
-
-
-def _balanced(com_xy, points, normals, mu, cap):
-    """Is there a force distribution in the linearised friction cones (each foot's normal
-    force ≤ cap · m g) that holds the robot with its CoM at com_xy? (m g = 1)"""
-    W = contact_wrench_matrix(points, normals, mu, K)
-    # Σ f = ẑ and Σ p × f = −c × (−ẑ) = (c_y, −c_x, 0): forces and moments balance gravity
-    b = np.array([0, 0, 1.0, com_xy[1], -com_xy[0], 0.0])
-    A_ub = np.kron(np.eye(len(points)), np.ones(K)) if np.isfinite(cap) else None
-    b_ub = np.full(len(points), cap) if np.isfinite(cap) else None
-    r = linprog(np.zeros(W.shape[1]), A_ub=A_ub, b_ub=b_ub, A_eq=W, b_eq=b, bounds=(0, None), method="highs")
-    return r.status == 0
 
 
 def check_plan(sc, p):
@@ -66,7 +51,7 @@ def check_plan(sc, p):
         for i in rows:
             with_foi = p.stage[i] == 0
             use = [f for f in range(6) if p.stance_in_contact[before, f] and (with_foi or f != moving)]
-            assert _balanced(p.com[i, :2], p.stance_points[before, use], p.stance_normals[before, use], mu[use],
+            assert balanced(p.com[i, :2], p.stance_points[before, use], p.stance_normals[before, use], mu[use],
                              cap), (k, i)
     # (b) contact points on their surfaces, inside the boundaries
     for k in range(K_steps + 1):
