@@ -26,7 +26,8 @@ def test_the_examples_are_numbered_and_listed_in_the_readme():
     assert [n for n in names if f"examples/{n}" not in readme] == []
 
 
-@pytest.mark.integration  # a fresh process each, ~2.5 min on 2 cores (most of it compiling)
+@pytest.mark.integration  # a fresh process each, ~3.5 min on 2 cores (most of it compiling)
+@pytest.mark.slow  # out of CI for its 20-minute budget (pytest -m slow runs it); each example's pieces are tested
 def test_the_examples_run(tmp_path):
     assert "max |J - finite difference|" in _run("01_kinematics.py", tmp_path)
     assert "onto the wall: SUCCESS" in _run("02_posture_call.py", tmp_path)

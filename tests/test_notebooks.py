@@ -25,8 +25,13 @@ def test_notebook_is_stored_without_outputs(name):
             assert cell.outputs == [] and cell.execution_count is None, (name, cell.source[:40])
 
 
+# CI runs the analysis notebook (25 s); the two that plan and render, 60-70 s each, run in the slow
+# tier (pytest -m slow): CI's 20-minute budget (the experiment's tests took their place)
+HEAVY = ("plan_scenario.ipynb", "posture_call.ipynb")
+
+
 @pytest.mark.integration  # a fresh kernel each, 20-60 s a notebook
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in HEAVY else n for n in NAMES])
 def test_notebook_runs_top_to_bottom(name, tmp_path, monkeypatch):
     monkeypatch.setenv("VFI_JAX_NOTEBOOK_OUT", str(tmp_path / "out"))
     monkeypatch.setenv("MUJOCO_GL", "egl")
