@@ -1,9 +1,10 @@
 """Plans made today equal the stored reference plans (tests/data/golden/).
 
 The references are flat_ground and stepping_stones, seed 0, horizon 1 (``tests/data/golden/make_golden.py``),
-planned by commit 00ace1c before the layout redesign of issue 34, and planned again at 904d5c2: the
-support polygons' LPs go through ``qp.solve_qp``, which since then refines every Newton step, and that
-moved the plans by round-off (≤ 2.1e-7 in q) with the same steps, stances, statuses and counts. A change that is
+planned by commit 00ace1c before the layout redesign of issue 34, and planned again after 7900cdc: the
+support polygons' LPs go through ``qp.solve_qp``, which since then solves rows with lo = hi as
+equalities, and that moved the plans by round-off (≤ 3.6e-7 in q) with the same steps, stances,
+statuses and counts. A change that is
 meant to preserve behaviour must leave them alone: the same executed steps, moves, feet and
 surfaces of interest, stances and statuses, and every position within 1e-9 (m; quaternion
 components, rad). A change that is meant to alter plans regenerates them and says so.

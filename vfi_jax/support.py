@@ -145,7 +145,10 @@ def _support_points(lp, dirs, tol):
     nk = A.shape[1]
     P = jnp.zeros((nk, nk), A.dtype)
     lb = jnp.zeros(nk, A.dtype)
-    res = jax.vmap(lambda a: solve_qp(P, -(a @ G), A, b, C, l, u, lb, ub, tol=tol, max_iter=_LP_ITER))(dirs)
+    # without refinement (solve_qp's default): a batch of 64 stances' polygons took 1.79 s with it
+    # and 1.19 s without (VM, 2 cores, 2026-12-24), and these LPs never needed it (tests/test_support.py)
+    res = jax.vmap(lambda a: solve_qp(P, -(a @ G), A, b, C, l, u, lb, ub, tol=tol, max_iter=_LP_ITER,
+                                      refine=False))(dirs)
     feasible_point = (res.status == Status.MAX_ITER) & (res.primal_residual <= 1e-9)
     return res.x @ G.T, jnp.all((res.status == Status.SOLVED) | feasible_point)
 

@@ -186,10 +186,10 @@ def _vectorise(fn, args, core_ndims, chunk, devices):
     return jax.tree_util.tree_map(lambda o: o.reshape(batch + o.shape[1:]), out)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart", "devices"))
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart", "devices", "refine"))
 def solve_qp(
     P, q, A, b, C, l, u, lb, ub, x0=None, *, tol=None, max_iter=None, backend: Backend = "ipm",
-    chunk="auto", linalg="auto", compact=True, restart=False, devices="auto",
+    chunk="auto", linalg="auto", compact=True, restart=False, devices="auto", refine=True,
 ) -> QPResult:
     """Solve min ½xᵀPx + qᵀx s.t. Ax = b, l ≤ Cx ≤ u, lb ≤ x ≤ ub (see module docstring).
 
@@ -221,6 +221,9 @@ def solve_qp(
         max_iter more iterations (its ``iterations`` count both runs; the other problems
         are untouched). Off by default: XLA on the CPU (jaxlib 0.9.2) crashed compiling
         it for one vmap of 1,024 (docs/qp.md, "The restart"). "ipm" backend only.
+      refine: one round of iterative refinement in every step (default; docs/qp.md, "Why 13
+        of 3,072 failed": without it some converged problems spoil). False: the plain step,
+        for callers that measured they need no more (the support polygons' LPs: 1.5× faster).
 
     The batch axes *B of all arguments broadcast together. The dtype is that of the
     inputs (float64 or float32). Returns a ``QPResult``.
@@ -232,7 +235,7 @@ def solve_qp(
     # the dense path refines every step: its active rows' multipliers carry the rounding of
     # the Newton step times z/t (docs/qp.md, "Why 13 of 3,072 failed"); a solve costs little
     # beside the factorisation of an (n, n) K formed from m rows
-    settings, chunk, linalg = _options(dtype, tol, max_iter, backend, chunk, linalg, compact, restart, refine=True)
+    settings, chunk, linalg = _options(dtype, tol, max_iter, backend, chunk, linalg, compact, restart, refine=refine)
 
     def one(P, q, A, b, C, l, u, lb, ub, x0):
         lo, hi = jnp.concatenate([l, lb]), jnp.concatenate([u, ub])
