@@ -17,6 +17,7 @@ from conftest import balanced
 from vfi_jax import planner as pl
 from vfi_jax import scenario as scm
 from vfi_jax.baselines import cvbfp as cv
+from vfi_jax.baselines import nlp as cvnlp
 from vfi_jax.config.scenario import load_scenario
 from vfi_jax.environment import boundary_planes
 from vfi_jax.guide import desired_orientation
@@ -114,7 +115,7 @@ def test_remaining_length_is_the_planners(flat):
     planner.remaining_length), on random points near each foot's guide."""
     rng = np.random.default_rng(36)
     g = flat.guide
-    length = jax.jit(cv.remaining_length)
+    length = jax.jit(cvnlp.remaining_length)
     for f in range(6):
         w = np.asarray(g.feet[f])
         n = int(g.n_feet_waypoints[f])
