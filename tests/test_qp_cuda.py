@@ -158,6 +158,17 @@ def test_a_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
     assert not qp_cuda.available()[0]
 
 
+def test_a_problem_too_large_for_shared_memory_is_a_clear_error():
+    # measured on an H200: 143 rows (flat_ground) ran; 1,293 (chimney_walking) failed at launch
+    # with "invalid argument" when the kernel asked for its 262 KiB of shared memory
+    assert qp_cuda.build_config(25, 143, 1) == (25, 5, 1)
+    assert qp_cuda.max_rows() < 1293
+    qp_cuda.build_config(25, qp_cuda.max_rows(), 1)
+    for m in (qp_cuda.max_rows() + 1, 1293):
+        with pytest.raises(ValueError, match="shared memory.*backend 'ipm'"):
+            qp_cuda.build_config(25, m, 1)
+
+
 @pytest.mark.skipif(qp_cuda.has_gpu(), reason="a GPU is present")
 def test_no_gpu_is_a_clear_error():
     p = jnp_args(take(random_posture_qps(np.random.default_rng(25), 1), 0))

@@ -52,6 +52,7 @@ WARPS = 1  # warps (problems) per thread block (measured: 1 faster than 2 at the
 H_SHARED = False  # H in shared memory too (measured: reading it from global memory is faster)
 MAXRREG = 168  # nvcc's -maxrregcount (None: ptxas's own choice; 168: 3 warps a scheduler, 12 an SM)
 MAX_P = 4  # equalities a build supports: p is padded to 1, 2 or 4
+SHARED_LIMIT = 227 * 1024  # dynamic shared memory one block may opt in to on sm_90 (H100, H200)
 
 
 def nvcc() -> str:
@@ -98,7 +99,29 @@ def build_config(n: int, m: int, p: int) -> tuple[int, int, int]:
         raise ValueError(f"backend 'cuda' supports at most 32 velocities, got {n}")
     if p > MAX_P:
         raise ValueError(f"backend 'cuda' supports at most {MAX_P} equalities, got {p}")
-    return n, max(1, -(-m // 32)), 1 if p <= 1 else 2 if p == 2 else 4
+    mr, P = max(1, -(-m // 32)), 1 if p <= 1 else 2 if p == 2 else 4
+    need = shared_bytes(n, mr, P, bool(H_SHARED)) * WARPS
+    if need > SHARED_LIMIT:
+        raise ValueError(
+            f"backend 'cuda': a problem of {m} rows needs {need // 1024} KiB of shared memory per block, "
+            f"more than the {SHARED_LIMIT // 1024} KiB a Hopper SM gives one block; use backend 'ipm' "
+            f"(the XLA path) for problems of more than {max_rows(n, P)} rows")
+    return n, mr, P
+
+
+def shared_bytes(n: int, mr: int, p: int, h_shared: bool = False) -> int:
+    """Bytes of shared memory one warp's problem takes (float64): W (32 mr × (n | 1)), the
+    Cholesky factor and A (n and p rows of stride 33), and H where it is kept there —
+    ``smem_words`` of qp_ipm.cu."""
+    return 8 * (32 * mr * (n | 1) + n * 33 + p * 33 + 32 * 33 * int(h_shared))
+
+
+def max_rows(n: int = 25, p: int = 1) -> int:
+    """The most rows the kernel takes for n velocities and p equalities (one warp a block)."""
+    mr = 1
+    while shared_bytes(n, mr + 1, p, bool(H_SHARED)) * WARPS <= SHARED_LIMIT:
+        mr += 1
+    return 32 * mr
 
 
 def defines(n: int, mr: int, p: int, h_shared: bool = False, maxrreg: int | None = None,
@@ -179,13 +202,13 @@ def solve(kkt: Posture, problem: Problem, settings: IPMSettings) -> Solution:
     slacks; x0 (n + m,) or None (cold start); obj0 the objective's constant. n ≤ 32, p ≤ 4.
     """
     check(kkt, settings)
-    if not has_gpu():
-        raise RuntimeError("backend='cuda' needs a CUDA GPU; jax has none")
     q, A, b, lo, hi, x0 = problem.q, problem.A, problem.b, problem.lo, problem.hi, problem.x0
     H, p_s, W, soft = kkt.H, kkt.p_s, kkt.W, kkt.soft
     n, m, p = H.shape[-1], W.shape[0], b.shape[0]
     dtype = jnp.dtype(q.dtype)
-    _, mr, P = build_config(n, m, p)
+    _, mr, P = build_config(n, m, p)  # the shape's limits first: a ValueError on any machine
+    if not has_gpu():
+        raise RuntimeError("backend='cuda' needs a CUDA GPU; jax has none")
     target = ffi_targets(n, mr, P, bool(H_SHARED), MAXRREG, settings.shift_growth)[dtype]
     A_n = jnp.zeros((P, n), dtype).at[:p].set(A[:, :n])
     b_p = jnp.zeros((P,), dtype).at[:p].set(b)
