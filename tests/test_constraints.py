@@ -144,3 +144,21 @@ def test_activation_from_the_environment_feeds_collision_rows():
     # the first point sees only the top face, the second only the +x side face
     assert int(np.sum(rows.mask[:6])) == 1 and int(np.sum(rows.mask[6:])) == 1
     np.testing.assert_allclose(np.asarray(rows.violation)[np.asarray(rows.mask)], [-0.1, -1.0])
+
+
+@pytest.mark.parametrize("k", [0, 1, 7, 40, 41, 60])
+def test_nearest_keeps_the_k_rows_closest_to_their_boundary_in_their_order(rng, k):
+    n, nq = 41, 25
+    d = np.abs(rng.normal(scale=0.1, size=n))
+    d[:3] = -0.02  # the three violated rows
+    mask = rng.random(n) > 0.3
+    mask[:3] = True
+    rows = C.keep_out(jnp.asarray(d), jnp.asarray(rng.normal(size=(n, nq))), 4.0, 1e-3, jnp.asarray(mask))
+    got = C.nearest(rows, k)
+    g = np.where(mask, -d, -np.inf)
+    want = np.arange(n) if k in (0,) or k >= n else np.sort(np.argsort(-g, kind="stable")[:k])
+    assert got.W.shape[0] == len(want)
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(rows)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[want])
+    if k >= 3:  # a violated row is always kept
+        assert np.all(np.isin([0, 1, 2], want))

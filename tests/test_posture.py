@@ -147,6 +147,25 @@ def test_a_lane_does_not_depend_on_its_batch(results):
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
 
 
+def test_the_nearest_collision_rows_give_the_calls_of_all_rows(results):
+    """QP (6) keeps the rows (8) of the ``collision_rows`` nearest (point, face) pairs (here 64
+    of the wall scene's 2 faces × 54 points), the validity check all of them: every call ends as with all rows
+    in the QP, after the same QP solves, at the same posture to the QPs' tolerance."""
+    import dataclasses
+
+    from vfi_jax.posture.rows import _collision_primitives
+    from vfi_jax.robot import kinematics_and_jacobians
+
+    n_points = _collision_primitives(ROBOT, *kinematics_and_jacobians(ROBOT, Q0), PARAMS)[0].shape[0]
+    assert PARAMS.collision_rows < n_points * PROBLEM.env.obstacles.shape[0]  # the selection is on in ``results``
+    every = dataclasses.replace(PROBLEM, params=dataclasses.replace(PARAMS, collision_rows=0))
+    full = pm.expand(every, *_batch(CALLS))
+    for name in ("status", "length", "stage", "qp_solves", "backoffs", "stage_steps"):
+        np.testing.assert_array_equal(np.asarray(getattr(full, name)), np.asarray(getattr(results, name)),
+                                      err_msg=name)
+    np.testing.assert_allclose(np.asarray(full.q), np.asarray(results.q), rtol=0, atol=1e-6)
+
+
 def test_shifting_stage_moves_the_torso_to_its_place_on_the_guide():
     """With the torso guide 4 cm ahead of the torso, the torso target p* lies there: the
     shifting stage moves the torso to within shift_tol of it with the FOI still down, and

@@ -78,6 +78,19 @@ def keep_in(d_tilde, J, eta, b, mask=True) -> Rows:
     return Rows(J, rhs, jnp.maximum(0.0, -rhs), d_tilde, mask).masked(True)
 
 
+def nearest(rows: Rows, k: int) -> Rows:
+    """The k rows of ``rows`` closest to their boundary (largest violation g; masked rows
+    have g = −inf, so real rows come first), in their order in ``rows`` (so that a QP's warm
+    start meets the same rows in the same places while the set holds); all of them when k
+    is 0 or covers the block. k is static: the block keeps a fixed size. A row that is
+    violated (g > 0) is always among them unless more than k are."""
+    if k <= 0 or k >= rows.W.shape[0]:
+        return rows
+    _, idx = jax.lax.top_k(rows.violation, k)
+    idx = jnp.sort(idx)
+    return jax.tree.map(lambda a: a[idx], rows)
+
+
 def stack(blocks) -> Rows:
     """Concatenate row blocks into one fixed-size block."""
     return jax.tree.map(lambda *xs: jnp.concatenate(xs, axis=0), *blocks)

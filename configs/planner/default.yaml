@@ -39,6 +39,10 @@ posture:
   place_stall: 5        # consecutive stalled steps that end placement (shifting)
   trajectory_length: 400  # samples kept per call
   contact_rows: linear  # linear: (11) as the inscribed cube, (17) as a slab; squared: as printed
+  collision_rows: 64    # QP (6) keeps the rows (8) of the 64 (point, face) pairs nearest to contact, the
+                        # step's validity check all of them (0: all in the QP too). chimney_walking's first
+                        # layer: 1,293 rows a QP become 157, 4.4x faster on 2 cores, the same statuses and
+                        # QP counts, q within 1e-7 (docs/posture.md); one-plane scenarios have fewer than 64
   blocking:             # §4.3: a foot may not cross in front of its blocking foot
     L1: null
     L2: L1

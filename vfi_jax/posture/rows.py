@@ -62,9 +62,10 @@ ROW_GROUPS = ("collision", "self_collision", "balance", "no_sliding", "tilt", "b
               "placement")  # the blocks of _row_blocks, in order: eqs. (8), (9), (10), (11), (14), (15), (16), (17)
 
 
-def _row_blocks(problem: Problem, call: Call, q, kin, jac, stage, inside=None):
+def _row_blocks(problem: Problem, call: Call, q, kin, jac, stage, inside=None, nearest: bool = False):
     """The row blocks (8)–(17) at q (25,) for ``stage``, in ``ROW_GROUPS`` order, and whether
-    the FOI is inside Π_bound (``inside`` overrides it)."""
+    the FOI is inside Π_bound (``inside`` overrides it). With ``nearest`` the collision block
+    holds only the ``collision_rows`` rows nearest to their boundary (the QP's rows)."""
     p, env, robot = problem.params, problem.env, problem.robot
     n_legs, nq = robot.n_legs, q.shape[0]
     foi = feet_onehot(call.foot, n_legs)
@@ -75,6 +76,8 @@ def _row_blocks(problem: Problem, call: Call, q, kin, jac, stage, inside=None):
     pts, J_pts, rad, dsafe, pmask = _collision_primitives(robot, kin, jac, p)
     active = active_obstacles(env, pts) & pmask[:, None]
     rows = [C.collision(pts, J_pts, rad, dsafe, env.obstacles, active, eta, b)]
+    if nearest:
+        rows[0] = C.nearest(rows[0], p.collision_rows)
 
     pairs = tuple((i, j) for i in range(n_legs) for j in range(i + 1, n_legs))
     rho = 2.0 * jnp.max(robot.foot_radius) + p.foot_clearance
@@ -113,12 +116,13 @@ def _row_blocks(problem: Problem, call: Call, q, kin, jac, stage, inside=None):
     return rows, inside
 
 
-def stage_rows(problem: Problem, call: Call, q, kin, jac, stage, inside=None):
-    """All rows (8)–(17) at q (25,) for ``stage``: (rows, check mask, extra check value, whether
+def stage_rows(problem: Problem, call: Call, q, kin, jac, stage, inside=None, nearest: bool = True):
+    """The rows (8)–(17) at q (25,) for ``stage``: (rows, check mask, extra check value, whether
     the FOI is inside Π_bound). ``inside`` overrides the latter (the validity check of a
-    step keeps the boundary rows of the configuration the step started from)."""
+    step keeps the boundary rows of the configuration the step started from). By default
+    the QP's rows: of (8) only the ``collision_rows`` nearest; ``nearest=False``: all."""
     p = problem.params
-    rows, inside = _row_blocks(problem, call, q, kin, jac, stage, inside)
+    rows, inside = _row_blocks(problem, call, q, kin, jac, stage, inside, nearest)
     lifting = jnp.asarray(stage) == LIFT
     bal = rows[2]
     n_bal = bal.W.shape[0]
@@ -142,7 +146,7 @@ def constraint_margins(problem: Problem, q, stance: Stance, foot, surface, stage
 
 def is_valid(problem, call, q, kin, jac, stage, inside=None):
     """() bool: the non-inflated check of q (25,) for ``stage`` (tolerance 1e-12 for round-off)."""
-    rows, check, extra, _ = stage_rows(problem, call, q, kin, jac, stage, inside)
+    rows, check, extra, _ = stage_rows(problem, call, q, kin, jac, stage, inside, nearest=False)
     g = jnp.where(check & rows.mask, rows.violation, -jnp.inf)
     lim = C.joint_limit_violation(q, *configuration_limits(problem.robot))
     return (jnp.max(g) <= 1e-12) & (extra <= 1e-12) & (lim <= 1e-12)

@@ -78,6 +78,9 @@ class PostureParams:
     trajectory_length: int = 400  # T, samples in the trajectory buffer
     blocking: tuple = (-1, 0, 1, -1, 3, 4)  # blocking foot of each leg (-1: none), §4.3
     contact_rows: str = "linear"  # "linear": (11) as a cube, (17) as a slab; "squared": as printed
+    # QP (6) keeps the collision rows (8) of this many (point, face) pairs nearest to contact (0: all);
+    # the validity check of a step keeps all of them
+    collision_rows: int = 64
     qp_backend: str = "ipm"  # vfi_jax.qp.solve_posture_qp's backend: ipm, pallas, cuda (GPU) or jaxopt_osqp
     qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.qp.cholesky; "auto": qp's default)
     qp_compact: bool = True  # vmapped batches compact their unfinished calls and QP solves (vfi_jax.batching)
