@@ -6,6 +6,7 @@ pool (vfi_jax.pool); print a table and write JSON.
     python scripts/plan_all.py --plans-dir out/plans            # also keep every plan (for `validate`)
     python scripts/plan_all.py --jsonl out/exp.jsonl --label h1  # one line per plan, as it finishes
     python scripts/plan_all.py --scenarios chimney_walking --timeout 1e9 --max-calls 700  # a load-independent budget
+    python scripts/plan_all.py --planner paper --horizons 2 --scenarios my_scene.yaml      # the paper's method
 
 Rows are printed as plans end, so their order is that of the pool, not of the arguments.
 Each row: scenario, seed, horizon, status, executed steps, stance changes (lift + place
@@ -62,6 +63,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=None, help="default: every built-in scenario")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    ap.add_argument("--planner", default=None,
+                    help="a planner file (name or path) for every scenario, e.g. paper (default: each scenario's own)")
     ap.add_argument("--horizons", type=int, nargs="+", default=[1])
     ap.add_argument("--timeout", type=float, default=None,
                     help="per-plan wall-clock limit (s); default: the scenario's")
@@ -84,6 +87,8 @@ def main():
     ap.add_argument("--jsonl", default=None, help="append one JSON line per finished plan to this file")
     ap.add_argument("--label", default="", help="label of this experiment arm, stored in each JSONL line")
     ap.add_argument("--pad", action="store_true", help="pad the scenarios alike: shared batches (docs/pool.md)")
+    ap.add_argument("--precompile", action="store_true",
+                    help="compile every batch size of every scenario first, in parallel processes (pool.precompile)")
     ap.add_argument("--slots", type=int, default=pool.SLOTS, help="plans searched at once (vfi_jax.pool)")
     ap.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
                     help="the pool's batch sizes (vfi-jax plan --batches)")
@@ -95,10 +100,13 @@ def main():
                                                ("max_posture_calls", a.max_calls), ("deepening", a.deepening),
                                                ("target", a.target), ("balance_weight", a.balance_weight))
                  if value is not None}
-    scenarios = [load_scenario(n) for n in names]
+    scenarios = [load_scenario(n, planner=a.planner) for n in names]
     if a.qp_backend is not None:
         scenarios = [with_params(sc, qp_backend=a.qp_backend) for sc in scenarios]
     todo = jobs(scenarios, a.seeds, a.horizons, pad=a.pad, **overrides)
+    if a.precompile:
+        print(f"precompiled {len(a.batches.sizes)} batch sizes in "
+              f"{pool.precompile([j.scenario for j in todo], a.batches, mix=a.pad):.0f} s", flush=True)
     writer = RunWriter(a.jsonl, a.plans_dir, a.label) if a.jsonl else None
     rows = []
     print(f"{'scenario':18s} {'k':>2s} {'seed':>4s} {'status':13s} {'steps':>5s} {'changes':>7s} "

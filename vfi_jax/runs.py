@@ -26,7 +26,7 @@ from vfi_jax import machine as vm
 # the fields of a plan's meta that its record keeps (plus those below)
 FIELDS = ("scenario", "preset", "seed", "horizon", "status", "reached_goal", "n_steps", "deepening", "target",
           "balance_weight", "n_stance_changes", "n_backups", "n_sidesteps", "planning_time_s", "compile_time_s",
-          "n_posture_calls", "n_qp_solves", "n_layers", "final_goal_error", "pool_share_s")
+          "n_posture_calls", "n_qp_solves", "n_layers", "final_goal_error", "final_height_error", "pool_share_s")
 
 
 def plan_name(meta: dict) -> str:

@@ -170,6 +170,27 @@ def _step(problem: Problem, call: Call, s: _State) -> _State:
     )
 
 
+def initial_state(problem: Problem, call: Call, q0) -> _State:
+    """The loop state before the first attempt of ``call`` from q0 (25,): stage LIFT at
+    τ_max, status RUNNING, or INVALID_START / NO_SUPPORT when the start is not valid or the
+    stance without the FOI cannot hold the robot."""
+    p, robot = problem.params, problem.robot
+    kin, jac = kinematics_and_jacobians(robot, q0)
+    T, nq = p.trajectory_length, q0.shape[0]
+    ok_start = call.stance.in_contact[call.foot] & is_valid(problem, call, q0, kin, jac, LIFT)
+    status0 = jnp.where(ok_start, PostureStatus.RUNNING, PostureStatus.INVALID_START)
+    status0 = jnp.where(ok_start & ~call.without_foi.feasible, PostureStatus.NO_SUPPORT, status0)
+    n_rows = stage_rows(problem, call, q0, kin, jac, LIFT)[0].W.shape[0]
+    return _State(
+        q=q0, kin=kin, jac=jac, stage=jnp.asarray(LIFT), stage_steps=jnp.zeros(4, jnp.int32),
+        tau=jnp.asarray(p.tau_max, q0.dtype), status=jnp.asarray(status0, jnp.int32),
+        traj=jnp.tile(q0, (T, 1)), traj_stage=jnp.zeros(T, jnp.int32), length=jnp.asarray(1, jnp.int32),
+        attempts=jnp.asarray(0, jnp.int32), qp_solves=jnp.asarray(0, jnp.int32),
+        backoffs=jnp.asarray(0, jnp.int32), U_prev=jnp.asarray(jnp.inf, q0.dtype),
+        stall=jnp.asarray(0, jnp.int32), warm=jnp.zeros(nq + n_rows, q0.dtype),
+    )
+
+
 def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> PostureResult:
     """Move foot ``foot`` of ``stance`` onto surface ``surface`` from configuration ``q0``.
 
@@ -181,24 +202,11 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
         surface: () int, the target contact surface.
     Returns a :class:`PostureResult`. Pure; jit it, and vmap it through ``expand``.
     """
-    p, robot = problem.params, problem.robot
+    p = problem.params
     q0 = jnp.asarray(q0)
     foot, surface = jnp.asarray(foot), jnp.asarray(surface)
     call = prepare(problem, stance, foot, surface)
-    kin, jac = kinematics_and_jacobians(robot, q0)
-    T, nq = p.trajectory_length, q0.shape[0]
-    ok_start = stance.in_contact[foot] & is_valid(problem, call, q0, kin, jac, LIFT)
-    status0 = jnp.where(ok_start, PostureStatus.RUNNING, PostureStatus.INVALID_START)
-    status0 = jnp.where(ok_start & ~call.without_foi.feasible, PostureStatus.NO_SUPPORT, status0)
-    n_rows = stage_rows(problem, call, q0, kin, jac, LIFT)[0].W.shape[0]
-    s0 = _State(
-        q=q0, kin=kin, jac=jac, stage=jnp.asarray(LIFT), stage_steps=jnp.zeros(4, jnp.int32),
-        tau=jnp.asarray(p.tau_max, q0.dtype), status=jnp.asarray(status0, jnp.int32),
-        traj=jnp.tile(q0, (T, 1)), traj_stage=jnp.zeros(T, jnp.int32), length=jnp.asarray(1, jnp.int32),
-        attempts=jnp.asarray(0, jnp.int32), qp_solves=jnp.asarray(0, jnp.int32),
-        backoffs=jnp.asarray(0, jnp.int32), U_prev=jnp.asarray(jnp.inf, q0.dtype),
-        stall=jnp.asarray(0, jnp.int32), warm=jnp.zeros(nq + n_rows, q0.dtype),
-    )
+    s0 = initial_state(problem, call, q0)
     # vmapped (``expand``), the calls that are still running are gathered into smaller
     # batches as the others finish (``qp_compact``; vfi_jax.batching, docs/posture.md)
     running = lambda ops, s: s.status == PostureStatus.RUNNING  # noqa: E731
@@ -220,7 +228,7 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
     )
     U = foot_potential(p_F, problem.guide.feet[foot], problem.guide.n_feet_waypoints[foot], p.beta, p.gamma,
                        p.waypoint_handover, call.pace)
-    traj = jnp.where((jnp.arange(T) < s.length)[:, None], s.traj, s.q)
+    traj = jnp.where((jnp.arange(s.traj.shape[0]) < s.length)[:, None], s.traj, s.q)
     return PostureResult(
         status=s.status, success=success, q=s.q, stance=new, trajectory=traj,
         trajectory_stage=s.traj_stage, length=s.length, stage=s.stage, qp_solves=s.qp_solves,
