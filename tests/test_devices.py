@@ -4,6 +4,7 @@ gives; the device count follows ``VFI_JAX_CPU_DEVICES`` and the user's own JAX s
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -96,3 +97,41 @@ def test_the_device_count_follows_the_environment_and_the_users_jax_settings():
     assert _device_count(**{devices.ENV: "3"}) == 3
     assert _device_count(**{devices.ENV: "1"}) == 1
     assert _device_count(XLA_FLAGS="--xla_force_host_platform_device_count=3") == 3  # the user's own
+
+
+_POOL_SCRIPT = """
+import json, sys
+import numpy as np
+import jax, vfi_jax
+from vfi_jax.config.scenario import load_scenario
+from vfi_jax.pool import Buckets
+sc = load_scenario(sys.argv[1])
+plans = vfi_jax.plan_many(sc, seeds=[0, 1], horizons=1, sizes=Buckets(8, 64, 8))
+print(json.dumps({"devices": jax.local_device_count(), "plans": [
+    {"status": p.meta["status"], "calls": p.meta["n_posture_calls"], "qp": p.meta["n_qp_solves"],
+     "stance_points": np.asarray(p.stance_points).tolist(), "q": np.asarray(p.q).tolist()} for p in plans]}))
+"""
+
+
+@pytest.mark.slow
+def test_a_pool_split_over_eight_devices_plans_as_on_one():
+    """Issue 39's sharded path on the CPU: the pool's batches split over 8 forced host devices
+    (``jax.shard_map`` in ``devices.spread``, as over the GPUs of one host) make the plans of
+    one device — statuses and counts equal, positions within 1e-9."""
+    from pathlib import Path
+
+    scenario = str(Path(__file__).parent / "data" / "flat_short.yaml")
+    runs = {}
+    for n in (1, 8):
+        environ = {k: v for k, v in os.environ.items() if k not in (devices.ENV, "XLA_FLAGS")}
+        environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={n}"
+        out = subprocess.run([sys.executable, "-c", _POOL_SCRIPT, scenario], env=environ, capture_output=True,
+                             text=True, timeout=1200)
+        assert out.returncode == 0, out.stderr[-2000:]
+        runs[n] = json.loads(out.stdout.strip().splitlines()[-1])
+    assert runs[1]["devices"] == 1 and runs[8]["devices"] == 8
+    for one, eight in zip(runs[1]["plans"], runs[8]["plans"]):
+        assert one["status"] == eight["status"] == "REACHED_GOAL"
+        assert (one["calls"], one["qp"]) == (eight["calls"], eight["qp"])
+        for key in ("stance_points", "q"):
+            np.testing.assert_allclose(eight[key], one[key], rtol=0, atol=1e-9)
