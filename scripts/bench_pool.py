@@ -103,6 +103,9 @@ def main():
     ap.add_argument("--pad", action="store_true", help="pad the scenarios to common shapes (fewer compiles)")
     ap.add_argument("--precompile", action="store_true",
                     help="compile every batch size of every scenario in parallel first (pool.precompile)")
+    ap.add_argument("--compile-processes", type=int, default=None, metavar="N",
+                    help="with --precompile: at most N compiling processes (default: one per compile, up to the "
+                         "cores; each holds its own GPU memory while XLA autotunes, and 8-12 ran an H100 out of it)")
     ap.add_argument("--slots", type=int, default=pool.SLOTS)
     ap.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
                     help="the pool's batch sizes (vfi-jax plan --batches)")
@@ -119,7 +122,8 @@ def main():
     for k in a.horizons:
         for n in a.draws:
             todo = jobs(scenarios, range(n), k, pad=a.pad, **overrides)
-            warm = pool.precompile([j.scenario for j in todo], a.batches, mix=a.pad) if a.precompile else 0.0
+            warm = (pool.precompile([j.scenario for j in todo], a.batches, a.compile_processes, mix=a.pad)
+                    if a.precompile else 0.0)
             if a.precompile:
                 print(f"   precompiled {len(a.batches.sizes)} sizes in {warm:.0f} s", flush=True)
             pooled = dict(_pooled(todo, a), precompile_s=warm)

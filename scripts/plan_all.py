@@ -89,6 +89,9 @@ def main():
     ap.add_argument("--pad", action="store_true", help="pad the scenarios alike: shared batches (docs/pool.md)")
     ap.add_argument("--precompile", action="store_true",
                     help="compile every batch size of every scenario first, in parallel processes (pool.precompile)")
+    ap.add_argument("--compile-processes", type=int, default=None, metavar="N",
+                    help="with --precompile: at most N compiling processes (default: one per compile, up to the "
+                         "cores; each holds its own GPU memory while XLA autotunes, and 8-12 ran an H100 out of it)")
     ap.add_argument("--slots", type=int, default=pool.SLOTS, help="plans searched at once (vfi_jax.pool)")
     ap.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
                     help="the pool's batch sizes (vfi-jax plan --batches)")
@@ -105,8 +108,8 @@ def main():
         scenarios = [with_params(sc, qp_backend=a.qp_backend) for sc in scenarios]
     todo = jobs(scenarios, a.seeds, a.horizons, pad=a.pad, **overrides)
     if a.precompile:
-        print(f"precompiled {len(a.batches.sizes)} batch sizes in "
-              f"{pool.precompile([j.scenario for j in todo], a.batches, mix=a.pad):.0f} s", flush=True)
+        warm = pool.precompile([j.scenario for j in todo], a.batches, a.compile_processes, mix=a.pad)
+        print(f"precompiled {len(a.batches.sizes)} batch sizes in {warm:.0f} s", flush=True)
     writer = RunWriter(a.jsonl, a.plans_dir, a.label) if a.jsonl else None
     rows = []
     print(f"{'scenario':18s} {'k':>2s} {'seed':>4s} {'status':13s} {'steps':>5s} {'changes':>7s} "
