@@ -411,3 +411,27 @@ def test_paced_waypoint_handover_takes_chimney_walking_seed_1_past_its_parked_fr
     front = [sc.robot.leg_names.index(n) for n in ("L1", "R1")]
     assert np.all(p.stance_points[-1, front, 0] > 1.05 + sc.params.waypoint_handover), p.stance_points[-1, :, 0]
     check_plan(sc, p)
+
+
+@pytest.mark.integration
+def test_the_papers_method_needs_the_paper_chimneys_short_guide_segments(tmp_path):
+    """docs/scenarios.md, "Paper-sized scenarios": with the paper preset (no task-speed cap)
+    the first calls of paper_chimney_climbing succeed (its torso guide in 0.125 m segments),
+    and every one fails at τ_min when the same climb is one 0.5 m segment."""
+    from vfi_jax import planner as pl
+    from vfi_jax.posture.types import PostureStatus
+
+    def first_layer(sc):
+        root, *_ = pl.start(sc, 0)
+        pairs = pl.layer_pairs(sc, [root])
+        return np.asarray(pl.expand_layer(sc, root.data.q[None], [root.data.stance], pairs, batch=32).status)
+
+    from vfi_jax.config import schema
+
+    data = yaml.safe_load(schema.packaged(*scfg.SCENARIO_DIR, "paper_chimney_climbing.yaml").read_text())
+    short = first_layer(scfg.load_scenario("paper_chimney_climbing", planner="paper"))
+    assert np.sum(short == PostureStatus.SUCCESS) >= 12, short
+    data["guide"]["torso"] = [data["guide"]["torso"][0], data["guide"]["torso"][-1]]
+    (tmp_path / "one_segment.yaml").write_text(yaml.safe_dump(data))
+    long = first_layer(scfg.load_scenario(str(tmp_path / "one_segment.yaml"), planner="paper"))
+    assert np.all(long == PostureStatus.TAU_MIN), long

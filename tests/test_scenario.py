@@ -15,7 +15,8 @@ from vfi_jax.environment import boundary_planes
 from vfi_jax.robot import forward_kinematics
 
 EXPECTED = {"flat_ground", "chimney_walking", "wall_walking", "chimney_climbing", "stepping_stones", "gap_crossing",
-            "dead_end"}
+            "dead_end", "paper_chimney_walking", "paper_wall_walking", "paper_chimney_climbing",
+            "paper_stepping_stones"}
 
 
 def _on_a_surface(sc, p, radius, tol):
@@ -50,6 +51,21 @@ def test_builtin_scenario_is_consistent(name):
     for f in range(6):
         for p in np.asarray(sc.guide.feet[f])[: nf[f]]:
             assert _on_a_surface(sc, p, r, 1e-9), (name, f, p)
+
+
+@pytest.mark.parametrize("name", ["paper_chimney_walking", "paper_wall_walking", "paper_chimney_climbing",
+                                  "paper_stepping_stones"])
+def test_paper_sized_scenarios_guide_the_torso_in_steps(name):
+    """The paper's method fails every call on a long guide segment (docs/scenarios.md,
+    "Paper-sized scenarios"): each torso segment of a paper_* scenario is at most 0.2 m,
+    and the goal is the guide's end."""
+    from vfi_jax.experiment import PAPER_SCENARIOS
+
+    assert name in PAPER_SCENARIOS
+    sc = scfg.load_scenario(name)
+    torso = np.asarray(sc.guide.torso)[: int(sc.guide.n_torso_waypoints)]
+    assert len(torso) >= 3 and np.max(np.linalg.norm(np.diff(torso, axis=0), axis=1)) <= 0.2 + 1e-9
+    np.testing.assert_allclose(torso[-1], sc.goal, atol=1e-9)
 
 
 def test_start_draws_are_reproducible():

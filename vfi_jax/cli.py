@@ -16,8 +16,6 @@ from vfi_jax.config import ConfigError
 
 EXIT_BAD_INPUT = 2
 EXIT_PLAN_FAILED = 1
-# the paper's four scenarios (vfi_jax.experiment.PAPER_SCENARIOS once they are built in)
-DEFAULT_EXPERIMENT_SCENARIOS = ("chimney_walking", "wall_walking", "chimney_climbing", "stepping_stones")
 
 
 def _cmd_export_mjcf(args: argparse.Namespace) -> int:
@@ -331,7 +329,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
             bar.set_postfix_str(" ".join(f"{p}:{s} {c}" for (p, s), c in sorted(counts.items())))
 
     try:
-        rows = experiment.run(args.out, args.scenarios, args.planners, args.horizons, args.n, args.seed,
+        scenarios = args.scenarios or experiment.PAPER_SCENARIOS
+        rows = experiment.run(args.out, scenarios, args.planners, args.horizons, args.n, args.seed,
                               timeout_s=args.timeout, max_calls=args.max_calls, slots=args.slots,
                               sizes=args.batches, pad=args.pad, ray=args.ray, on_row=on_row, on_start=start)
     except ValueError as err:
@@ -494,8 +493,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("experiment", help="the paper's experiment: scenarios x planners x horizons x N start draws, "
                        "one JSON line per plan, resumable (docs/experiment.md)")
-    p.add_argument("--scenarios", nargs="+", default=list(DEFAULT_EXPERIMENT_SCENARIOS), metavar="SCENARIO",
-                   help="scenario names or YAMLs (default: " + " ".join(DEFAULT_EXPERIMENT_SCENARIOS) + ")")
+    p.add_argument("--scenarios", nargs="+", default=None, metavar="SCENARIO",
+                   help="scenario names or YAMLs (default: the paper's four, vfi_jax.experiment.PAPER_SCENARIOS)")
     p.add_argument("--planners", nargs="+", type=_planner_names, default=["rhcp-paper", "rhcp", "cvbfp"],
                    metavar="PLANNER", help="rhcp-paper (the paper preset), rhcp (ours), cvbfp (default: all three)")
     p.add_argument("--horizons", nargs="+", type=int, choices=range(1, MAX_HORIZON + 1), default=[2], metavar="K",
