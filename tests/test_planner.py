@@ -413,7 +413,7 @@ def test_paced_waypoint_handover_takes_chimney_walking_seed_1_past_its_parked_fr
     check_plan(sc, p)
 
 
-@pytest.mark.integration
+@pytest.mark.slow  # ~3 min on 2 cores: two compiles of a chimney's expand
 def test_the_papers_method_needs_the_paper_chimneys_short_guide_segments(tmp_path):
     """docs/scenarios.md, "Paper-sized scenarios": with the paper preset (no task-speed cap)
     the first calls of paper_chimney_climbing succeed (its torso guide in 0.125 m segments),

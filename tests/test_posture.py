@@ -147,17 +147,66 @@ def test_a_lane_does_not_depend_on_its_batch(results):
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
 
 
-def test_the_nearest_collision_rows_give_the_calls_of_all_rows(results):
-    """QP (6) keeps the rows (8) of the ``collision_rows`` nearest (point, face) pairs (here 64
-    of the wall scene's 2 faces × 54 points), the validity check all of them: every call ends as with all rows
-    in the QP, after the same QP solves, at the same posture to the QPs' tolerance."""
+def _first_qp(problem, nearest):
+    """QP (6)'s q̇ (B, 25) at each of CALLS' start, lifting and placing, with the nearest
+    collision rows or all of them in it."""
     import dataclasses
 
-    from vfi_jax.posture.rows import _collision_primitives
-    from vfi_jax.robot import kinematics_and_jacobians
+    from vfi_jax import constraints as C
+    from vfi_jax import qp
+    from vfi_jax.posture import generator as gen
+    from vfi_jax.posture.rows import configuration_limits, stage_rows
+    from vfi_jax.posture.stages import task
 
-    n_points = _collision_primitives(ROBOT, *kinematics_and_jacobians(ROBOT, Q0), PARAMS)[0].shape[0]
-    assert PARAMS.collision_rows < n_points * PROBLEM.env.obstacles.shape[0]  # the selection is on in ``results``
+    p = problem.params
+
+    def one(q, stance, foot, surface, stage):
+        call = prepare(problem, stance, foot, surface)
+        s = dataclasses.replace(gen.initial_state(problem, call, q), stage=stage)
+        rows, _, _, inside = stage_rows(problem, call, s.q, s.kin, s.jac, stage, nearest=nearest)
+        J, e, _ = task(problem, call, s.q, s.kin, s.jac, stage, inside, p.tau_eta / s.tau)
+        lo, hi = C.velocity_bounds(s.q, *configuration_limits(problem.robot), p.eta_d, p.b_d)
+        qd = qp.solve_posture_qp(J, e, p.lam, p.alpha, rows.W, rows.w, rows.s_max, lo, hi,
+                                 *C.unit_quaternion(s.q)).qd
+        return qd, (J, e, rows.W, rows.w, rows.s_max)
+
+    q, st, feet, surf = _batch(CALLS)
+    out = [jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None)))(q, st, feet, surf, stage) for stage in (0, 3)]
+    return jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a]), *out)  # LIFT, then PLACE
+
+
+def test_the_nearest_collision_rows_give_the_qp_of_all_rows():
+    """QP (6) keeps the rows (8) of the ``collision_rows`` nearest (point, face) pairs (64 of
+    the wall scene's 100) and the validity check all of them; the rows it drops are far from
+    their boundaries, so at the start of every call, lifting and placing, its q̇ satisfies
+    every row and is optimal for the QP with all of them. (Whole plans: RESULTS.md, "The collision
+    rows in the QP"; whole calls: the slow test below.)"""
+    import dataclasses
+
+    every = dataclasses.replace(PROBLEM, params=dataclasses.replace(PARAMS, collision_rows=0))
+    few, (_, _, W_few, _, _) = _first_qp(PROBLEM, True)
+    opt, (J, e, W, w, s_max) = _first_qp(every, False)
+    assert W.shape[1] - W_few.shape[1] == 100 - PARAMS.collision_rows  # on: 50 points × 2 faces
+
+    def cost(qd):  # (7) with each row's least slack, and how far qd breaks the full rows
+        r = np.einsum("bmn,bn->bm", W, qd) - w
+        slack = np.maximum(r, 0.0)
+        f = (np.sum((np.einsum("bkn,bn->bk", J, qd) + e) ** 2, -1) + PARAMS.lam**2 * np.sum(qd**2, -1)
+             + PARAMS.alpha**2 * np.sum(slack**2, -1))
+        return f, np.max(r - s_max, -1)
+
+    (f_few, broken), (f_opt, _) = cost(few), cost(opt)
+    assert np.all(broken <= 1e-8)  # feasible for every row, the dropped ones too
+    # optimal: the objective of the QP with every row, to tests/test_qp.py's gap tolerance
+    np.testing.assert_array_less(np.abs(f_few - f_opt) / np.maximum(1.0, np.abs(f_opt)), 1e-7)
+
+
+@pytest.mark.slow
+def test_the_nearest_collision_rows_give_the_calls_of_all_rows(results):
+    """The same for whole calls: every call ends as with all rows in the QP, after the same
+    QP solves, at the same posture to the QPs' tolerance."""
+    import dataclasses
+
     every = dataclasses.replace(PROBLEM, params=dataclasses.replace(PARAMS, collision_rows=0))
     full = pm.expand(every, *_batch(CALLS))
     for name in ("status", "length", "stage", "qp_solves", "backoffs", "stage_steps"):
