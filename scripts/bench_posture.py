@@ -29,7 +29,7 @@ from vfi_jax import scenes
 from vfi_jax.config.robot import load_robot
 from vfi_jax.qp import cholesky
 
-PAIRS = [(f, scenes.FLOOR) for f in range(6)] + [(0, scenes.WALL), (3, scenes.FAR)]
+PAIRS = scenes.WALL_SCENE_PAIRS
 
 
 def batch(q0, stance, B):

@@ -1,16 +1,16 @@
 """Where one attempt of the posture generator spends its time: the parts of
 ``vfi_jax.posture.generator._step``, each jitted and vmapped over B lanes, timed alone.
 
-The lanes are the first attempts of the wall scene's calls (``bench_posture.PAIRS``: floor
+The lanes are the first attempts of the wall scene's calls (``scenes.WALL_SCENE_PAIRS``: floor
 steps, a wall step and an out-of-reach patch), at stage LIFT and, for the placement rows,
 at PLACE. Parts, in the order ``_step`` runs them:
 
 - ``kinematics``: ``kinematics_and_jacobians`` at q (run twice a step: at the start state
   of the loop it is carried, at the result of the drift QP it is new);
 - ``rows+task``: the stage's VFI rows (8)–(17) and its task Ψ (``stage_rows``, ``task``);
-- ``qp (6)``: the posture QP with those rows;
+- ``qp (6)``: the posture QP's solve alone, its rows and task given;
 - ``drift (19)``: the contact-drift QP and its integration (kinematics included);
-- ``is_valid``: the non-inflated constraints at the result;
+- ``is_valid``: the non-inflated constraints at the result (every collision row);
 - ``step``: the whole attempt, for the sum's check.
 
     python scripts/profile_posture_step.py                        # CPU, B = 64 256
@@ -42,7 +42,7 @@ from vfi_jax.posture.stages import task
 from vfi_jax.posture.types import LIFT, PLACE
 from vfi_jax.robot import integrate_configuration, kinematics_and_jacobians
 
-PAIRS = [(f, scenes.FLOOR) for f in range(6)] + [(0, scenes.WALL), (3, scenes.FAR)]
+PAIRS = scenes.WALL_SCENE_PAIRS
 
 
 def lanes(problem, q0, stance, B, stage):
@@ -60,7 +60,8 @@ def lanes(problem, q0, stance, B, stage):
 
 
 def parts(problem):
-    """name → f(call, s) of one lane, each a part of ``_step`` at the state's stage."""
+    """name → f(call, s, inputs) of one lane, each a part of ``_step`` at the state's stage
+    (``inputs``: QP (6)'s, from :func:`qp_inputs`)."""
     p, robot = problem.params, problem.robot
     backend = dict(backend=p.qp_backend, linalg=p.qp_linalg, compact=p.qp_compact, restart=p.qp_restart)
 
@@ -68,32 +69,41 @@ def parts(problem):
         rows, _, _, inside = stage_rows(problem, call, s.q, s.kin, s.jac, s.stage)
         return rows, task(problem, call, s.q, s.kin, s.jac, s.stage, inside, p.tau_eta / s.tau)
 
-    def qp6(call, s):
-        rows, (J, e, _) = rows_task(call, s)
-        a_eq, b_eq = C.unit_quaternion(s.q)
-        lo, hi = C.velocity_bounds(s.q, *configuration_limits(robot), p.eta_d, p.b_d)
-        return qp.solve_posture_qp(J, e, p.lam, p.alpha, rows.W, rows.w, rows.s_max, lo, hi, a_eq, b_eq,
-                                   x0=s.warm, **backend)
+    def qp6(call, s, inputs):
+        J, e, W, w, s_max, lo, hi, a_eq, b_eq = inputs
+        return qp.solve_posture_qp(J, e, p.lam, p.alpha, W, w, s_max, lo, hi, a_eq, b_eq, x0=s.warm, **backend).qd
 
-    def drift(call, s):
+    def drift(call, s, inputs):
         return gen._drift(problem, call, s.q, s.stage, p.tau_eta / s.tau, s.tau)
 
-    def valid(call, s):
-        inside = stage_rows(problem, call, s.q, s.kin, s.jac, s.stage)[3]
-        return is_valid(problem, call, s.q, s.kin, s.jac, s.stage, inside)
+    def valid(call, s, inputs):
+        return is_valid(problem, call, s.q, s.kin, s.jac, s.stage, True)
 
-    def step(call, s):
+    def step(call, s, inputs):
         return gen._step(problem, call, s)
 
     return {
-        "kinematics": lambda call, s: kinematics_and_jacobians(robot, s.q),
-        "rows+task": rows_task,
-        "qp (6)": lambda call, s: qp6(call, s).qd,
+        "kinematics": lambda call, s, inputs: kinematics_and_jacobians(robot, s.q),
+        "rows+task": lambda call, s, inputs: rows_task(call, s),
+        "qp (6)": qp6,
         "drift (19)": drift,
         "is_valid": valid,
-        "integrate": lambda call, s: integrate_configuration(s.q, s.warm[: s.q.shape[0]], s.tau),
+        "integrate": lambda call, s, inputs: integrate_configuration(s.q, s.warm[: s.q.shape[0]], s.tau),
         "step": step,
     }
+
+
+def qp_inputs(problem):
+    """f(call, s) → QP (6)'s inputs at the state, so that the QP's part times the solve alone."""
+    p, robot = problem.params, problem.robot
+
+    def inputs(call, s):
+        rows, _, _, inside = stage_rows(problem, call, s.q, s.kin, s.jac, s.stage)
+        J, e, _ = task(problem, call, s.q, s.kin, s.jac, s.stage, inside, p.tau_eta / s.tau)
+        lo, hi = C.velocity_bounds(s.q, *configuration_limits(robot), p.eta_d, p.b_d)
+        return (J, e, rows.W, rows.w, rows.s_max, lo, hi, *C.unit_quaternion(s.q))
+
+    return inputs
 
 
 def timed(fn, args, repeats):
@@ -121,7 +131,8 @@ def main():
     print(f"{'B':>6} {'stage':>6} " + " ".join(f"{n:>11}" for n in parts(problem)) + "   (ms a batch)")
     for B in a.sizes:
         for stage, name in ((LIFT, "lift"), (PLACE, "place")):
-            args = lanes(problem, q0, stance, B, stage)
+            call, state = lanes(problem, q0, stance, B, stage)
+            args = (call, state, jax.jit(jax.vmap(qp_inputs(problem)))(call, state))
             ms = {n: 1e3 * timed(jax.jit(jax.vmap(f)), args, a.repeats) for n, f in parts(problem).items()}
             rows.append({"B": B, "stage": name, "ms": ms,
                          "share_of_step": {n: v / ms["step"] for n, v in ms.items() if n != "step"}})

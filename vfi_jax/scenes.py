@@ -18,6 +18,8 @@ from vfi_jax import posture as pm
 from vfi_jax.robot import Robot, forward_kinematics_jit, home_configuration
 
 FLOOR, WALL, FAR = 0, 1, 2
+# (foot, surface) calls of the benchmarks on the wall scene: six floor steps, L1 onto the wall, R1 out of reach
+WALL_SCENE_PAIRS = [(f, FLOOR) for f in range(6)] + [(0, WALL), (3, FAR)]
 WALL_Y = 0.36
 
 
