@@ -217,3 +217,25 @@ def test_max_horizon_bounds_the_loader_the_planner_and_the_cli(tmp_path, capsys)
     with pytest.raises(SystemExit):
         parser.parse_args(["plan", "--horizon", str(scm.MAX_HORIZON + 1)])
     assert "invalid choice" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["paper_stepping_stones", "chimney_walking"])
+def test_closest_on_patches_against_a_sampled_oracle(name):
+    """``closest_on_patches`` (the reach test of every candidate call) gives, for random
+    points, a point of each patch (on its plane, inside its edges) at least as close as the
+    nearest of ~1,900 points sampled over the patch: the exact nearest point."""
+    sc = scfg.load_scenario(name)
+    rng = np.random.default_rng(5)
+    u, v = np.meshgrid(np.linspace(0, 1, 44), np.linspace(0, 1, 44))
+    for p in rng.normal(size=(25, 3)) * 0.6 + np.asarray(sc.goal) * 0.5:
+        got = scm.closest_on_patches(p, sc.surfaces)
+        for c, surf in zip(got, sc.surfaces):
+            verts = np.asarray(surf.vertices)
+            assert abs((c - verts[0]) @ surf.normal) < 1e-12
+            bn, bp = boundary_planes(surf)
+            assert np.all(np.einsum("kj,kj->k", bn, c - bp) <= 1e-12)
+            # samples: the fan of triangles from vertex 0, each sampled on a grid
+            tri = [(verts[0], verts[k], verts[k + 1]) for k in range(1, len(verts) - 1)]
+            keep = (u + v) <= 1
+            samples = np.concatenate([a + u[keep, None] * (b - a) + v[keep, None] * (d - a) for a, b, d in tri])
+            assert np.linalg.norm(c - p) <= np.min(np.linalg.norm(samples - p, axis=-1)) + 1e-12

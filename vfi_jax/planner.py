@@ -65,20 +65,34 @@ def remaining_length(p, waypoints):
     return float(d[k] + (1 - t[k]) * L[k] + L[k + 1:].sum())
 
 
+_GUIDES: dict[int, tuple] = {}  # id(guide) → (guide, its polylines): see _guide_polylines
+
+
+def _guide_polylines(g) -> tuple[list[np.ndarray], np.ndarray]:
+    """The feet's guide polylines (6 × (W_i, 3)) and the torso's (W, 3) of a guide as NumPy,
+    copied from the device once per guide (a node's potential needs them, and a pooled
+    round makes tens of thousands of nodes)."""
+    hit = _GUIDES.get(id(g))
+    if hit is None or hit[0] is not g:
+        if len(_GUIDES) >= 256:
+            _GUIDES.clear()
+        gf, nf = np.asarray(g.feet), np.asarray(g.n_feet_waypoints)
+        hit = (g, ([gf[i, : nf[i]] for i in range(len(nf))], np.asarray(g.torso)[: int(g.n_torso_waypoints)]))
+        _GUIDES[id(g)] = hit
+    return hit[1]
+
+
 def feet_left(sc: scm.Scenario, feet) -> list[float]:
     """Remaining length (m) of each foot's guide from the stance foot centres ``feet`` (6, 3)."""
-    g = sc.guide
-    gf, nf = np.asarray(g.feet), np.asarray(g.n_feet_waypoints)  # one transfer, then NumPy
-    return [remaining_length(feet[i], gf[i, : nf[i]]) for i in range(len(feet))]
+    lines, _ = _guide_polylines(sc.guide)
+    return [remaining_length(feet[i], lines[i]) for i in range(len(feet))]
 
 
 def node_potential(sc: scm.Scenario, q, feet) -> float:
     """Φ (m) of a witness posture q (25,) with stance foot centres ``feet`` (6, 3),
     without the balance term (:func:`add_balance_term`)."""
-    g = sc.guide
-    nt = int(g.n_torso_waypoints)
-    return sum(feet_left(sc, feet)) + sc.search.torso_weight * remaining_length(np.asarray(q)[4:7],
-                                                                                np.asarray(g.torso)[:nt])
+    _, torso = _guide_polylines(sc.guide)
+    return sum(feet_left(sc, feet)) + sc.search.torso_weight * remaining_length(np.asarray(q)[4:7], torso)
 
 
 def slowest_foot(sc: scm.Scenario, stance_np: dict) -> int:
@@ -121,12 +135,14 @@ def add_balance_term(sc: scm.Scenario, nodes: list) -> None:
     max(0, d), d the signed distance (m, positive outside) of the witness posture's CoM to
     the support polygon of the stance's contact feet other than its slowest one — how far
     the robot has left the foot it must lift next behind. One batched call, padded to a
-    multiple of 32 nodes so that layers of any size share few compiled shapes."""
+    power of two of at least 32 nodes, so that layers and pooled rounds of any size share a
+    handful of compiled shapes (a multiple of 32 gave a pool of 256 plans a new shape, and a
+    compile, in almost every round: 107 of 389 s on an H100, benchmarks/RESULTS.md)."""
     w = sc.search.balance_weight
     if w == 0 or not nodes:
         return
     n = len(nodes)
-    idx = list(range(n)) + [0] * (-n % 32)
+    idx = list(range(n)) + [0] * (max(32, 1 << (n - 1).bit_length()) - n)
     st = [nodes[i].data.stance for i in idx]
     feet = np.stack([s["feet"] for s in st])
     normals = np.stack([s["normals"] for s in st])
@@ -155,9 +171,8 @@ def candidate_pairs(sc: scm.Scenario, feet) -> list[tuple[int, int]]:
     (6, 3): the patch's closest point lies within ``search.reach`` of the foot."""
     pairs = []
     for f, p in enumerate(np.asarray(feet)):
-        for s, surf in enumerate(sc.surfaces):
-            if np.linalg.norm(scm._closest_on_patch(p, surf) - p) <= sc.search.reach:
-                pairs.append((f, s))
+        near = np.linalg.norm(scm.closest_on_patches(p, sc.surfaces) - p, axis=-1) <= sc.search.reach
+        pairs += [(f, int(s)) for s in np.flatnonzero(near)]
     return pairs
 
 

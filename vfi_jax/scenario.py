@@ -105,20 +105,45 @@ def _inside_patch(x, surf: envm.Surface, tol: float = 0.0) -> bool:
     return bool(np.all(np.einsum("kj,kj->k", bn, x - bp) <= tol))
 
 
+_PATCHES: dict[int, tuple] = {}  # id(surfaces) → (surfaces, their arrays): see _patch_arrays
+
+
+def _patch_arrays(surfaces: tuple):
+    """NumPy arrays of a tuple of patches, cached while the tuple lives (a scenario's
+    ``surfaces``): normals (S, 3), first vertices (S, 3), boundary planes (S, V, 3) and
+    edges a → b (S, V, 3) each, a patch with fewer vertices repeating its last edge."""
+    hit = _PATCHES.get(id(surfaces))
+    if hit is None or hit[0] is not surfaces:
+        if len(_PATCHES) >= 256:  # scenarios come and go in a long run
+            _PATCHES.clear()
+        V = max(len(s.vertices) for s in surfaces)
+        rows = []
+        for s in surfaces:
+            v = np.asarray(s.vertices, float)
+            bn, bp = envm.boundary_planes(s)
+            pad = np.r_[np.arange(len(v)), np.full(V - len(v), len(v) - 1)]
+            rows.append((s.normal, v[0], bn[pad], bp[pad], v[pad], np.roll(v, -1, axis=0)[pad]))
+        hit = (surfaces, tuple(np.stack(a).astype(float) for a in zip(*rows)))
+        _PATCHES[id(surfaces)] = hit
+    return hit[1]
+
+
+def closest_on_patches(p, surfaces: tuple):
+    """Closest point (S, 3) of each convex patch of ``surfaces`` to p (3,): the projection
+    onto its plane where that lies inside, else the nearest point of its edges."""
+    n, v0, bn, bp, a, b = _patch_arrays(surfaces)
+    x = p - np.einsum("sj,sj->s", p - v0, n)[:, None] * n
+    inside = np.all(np.einsum("skj,skj->sk", bn, x[:, None] - bp) <= 0.0, axis=-1)
+    e = b - a
+    t = np.clip(np.einsum("skj,skj->sk", x[:, None] - a, e) / np.einsum("skj,skj->sk", e, e), 0.0, 1.0)
+    c = a + t[..., None] * e
+    k = np.argmin(np.linalg.norm(c - p, axis=-1), axis=-1)
+    return np.where(inside[:, None], x, c[np.arange(len(c)), k])
+
+
 def _closest_on_patch(p, surf: envm.Surface):
     """Closest point of the convex patch to p (3,) (projection, then clamped to edges)."""
-    n, v = surf.normal, np.asarray(surf.vertices)
-    x = p - ((p - v[0]) @ n) * n
-    if _inside_patch(x, surf):
-        return x
-    best, dbest = None, np.inf
-    for k in range(len(v)):
-        a, b = v[k], v[(k + 1) % len(v)]
-        t = np.clip((x - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
-        c = a + t * (b - a)
-        if np.linalg.norm(c - p) < dbest:
-            best, dbest = c, float(np.linalg.norm(c - p))
-    return best
+    return closest_on_patches(p, (surf,))[0]
 
 
 def foot_on_nearest_surface(p, surfaces, radius, inset=None):
@@ -126,8 +151,8 @@ def foot_on_nearest_surface(p, surfaces, radius, inset=None):
     radius (m) off it along its normal. ``inset``: the patches shrunk by a margin
     (``environment.inset_surface``), same order; the nearest patch is chosen as before,
     and p is projected onto its shrunk copy."""
-    cands = [_closest_on_patch(p, s) for s in surfaces]
-    k = int(np.argmin([np.linalg.norm(c - p) for c in cands]))
+    cands = closest_on_patches(p, tuple(surfaces))
+    k = int(np.argmin(np.linalg.norm(cands - p, axis=-1)))
     c = cands[k] if inset is None else _closest_on_patch(p, inset[k])
     return c + radius * surfaces[k].normal, k
 
