@@ -112,3 +112,102 @@ def segment_plane(t1, J_1, t2, J_2, pi):
     d1, j1 = point_plane(t1, J_1, pi)
     d2, j2 = point_plane(t2, J_2, pi)
     return jnp.stack([d1, d2], axis=-1), jnp.stack([j1, j2], axis=-2)
+
+
+# ---------------------------------------------------------------------------------
+# Exact distances between swept spheres (capsules) and boxes
+# ---------------------------------------------------------------------------------
+# A capsule is a segment a0–a1 with a radius; a sphere is a segment with a0 = a1. Its
+# clearance to another body is the distance between the segment and that body less the
+# radii. The distances below are the minimum over the closest features (a segment's
+# interior, an endpoint, a box's face, edge or corner), so they see what the endpoints
+# alone do not: a link lying across a box edge. By the envelope theorem their Jacobian is
+# that of ‖c_a − c_b‖ with the closest points c_a, c_b held at their parameters:
+# J = nᵀ (J_{c_a} − J_{c_b}), n = (c_a − c_b) / ‖c_a − c_b‖ (unique closest points assumed;
+# at a tie any minimiser gives a valid one-sided rate).
+
+_EPS = 1e-12  # squared length (m²) below which a segment is a point
+
+
+def _safe_norm(v):
+    """‖v‖ (...,) and v / ‖v‖ (..., 3), with a zero direction where v = 0."""
+    n = jnp.sqrt(jnp.sum(v**2, axis=-1))
+    return n, v / jnp.where(n > 0.0, n, 1.0)[..., None]
+
+
+def _lerp_jac(J0, J1, s):
+    """(1 − s) J0 + s J1 for s (...,), J (..., 3, n): the Jacobian of the point at s."""
+    return (1.0 - s)[..., None, None] * J0 + s[..., None, None] * J1
+
+
+def segment_segment_params(a0, a1, b0, b1):
+    """Parameters (s, t) ∈ [0, 1]² (...,) of the closest points a0 + s (a1 − a0) and
+    b0 + t (b1 − b0) of two segments (..., 3) (Ericson, *Real-Time Collision Detection*,
+    §5.1.9; either segment may be a point)."""
+    u, v, r = a1 - a0, b1 - b0, a0 - b0
+    a, e = jnp.sum(u * u, -1), jnp.sum(v * v, -1)
+    b, c, f = jnp.sum(u * v, -1), jnp.sum(u * r, -1), jnp.sum(v * r, -1)
+    a_ok, e_ok = a > _EPS, e > _EPS
+    a_, e_ = jnp.where(a_ok, a, 1.0), jnp.where(e_ok, e, 1.0)
+    denom = a * e - b * b
+    skew = denom > _EPS * (a + e) ** 2  # not parallel: the closest points of the lines, clamped
+    s = jnp.where(skew, jnp.clip((b * f - c * e) / jnp.where(skew, denom, 1.0), 0.0, 1.0), 0.0)
+    t = (b * s + f) / e_
+    s = jnp.where(t < 0.0, jnp.clip(-c / a_, 0.0, 1.0), jnp.where(t > 1.0, jnp.clip((b - c) / a_, 0.0, 1.0), s))
+    t = jnp.clip(t, 0.0, 1.0)
+    # a point against a segment, or two points
+    s = jnp.where(a_ok, jnp.where(e_ok, s, jnp.clip(-c / a_, 0.0, 1.0)), 0.0)
+    t = jnp.where(e_ok, jnp.where(a_ok, t, jnp.clip(f / e_, 0.0, 1.0)), 0.0)
+    return s, t
+
+
+def segment_segment(a0, J_a0, a1, J_a1, b0, J_b0, b1, J_b1):
+    """Distance (m) between two robot segments a0–a1 and b0–b1 (..., 3), with Jacobians
+    J (..., 3, n) of the four endpoints; a segment with equal endpoints is a point.
+
+    Returns d (...,) ≥ 0 and J (..., n) = nᵀ (J_{c_a} − J_{c_b}), c the closest points.
+    """
+    s, t = segment_segment_params(a0, a1, b0, b1)
+    ca = a0 + s[..., None] * (a1 - a0)
+    cb = b0 + t[..., None] * (b1 - b0)
+    d, n = _safe_norm(ca - cb)
+    return d, _rowvec_mat(n, _lerp_jac(J_a0, J_a1, s) - _lerp_jac(J_b0, J_b1, t))
+
+
+def segment_box_param(p0, p1, lower, upper):
+    """Parameter s ∈ [0, 1] (...,) of the point of segment p0–p1 (..., 3) nearest to the
+    axis-aligned box [lower, upper] (..., 3), exactly: the squared distance is convex and
+    quadratic between the parameters where a coordinate crosses a face's plane, so the
+    minimum is the best of each such piece's own minimum."""
+    u = p1 - p0
+    u_ = jnp.where(jnp.abs(u) > 0.0, u, 1.0)
+    cross = jnp.concatenate([(lower - p0) / u_, (upper - p0) / u_], axis=-1)  # (..., 6)
+    cross = jnp.where(jnp.concatenate([u, u], axis=-1) != 0.0, cross, 0.0)
+    knots = jnp.sort(jnp.concatenate([jnp.zeros_like(cross[..., :1]), jnp.clip(cross, 0.0, 1.0),
+                                      jnp.ones_like(cross[..., :1])], axis=-1), axis=-1)  # (..., 8)
+    lo_k, hi_k = knots[..., :-1], knots[..., 1:]
+    mid = 0.5 * (lo_k + hi_k)
+    x_mid = p0[..., None, :] + mid[..., None] * u[..., None, :]  # (..., 7, 3)
+    # on each piece a coordinate is below, inside or above the box's slab; the clamp target
+    below, above = x_mid < lower[..., None, :], x_mid > upper[..., None, :]
+    target = jnp.where(below, lower[..., None, :], upper[..., None, :])
+    outside = below | above
+    off = jnp.where(outside, p0[..., None, :] - target, 0.0)
+    uu = jnp.where(outside, u[..., None, :], 0.0)
+    den = jnp.sum(uu * uu, -1)
+    s_star = jnp.where(den > 0.0, -jnp.sum(off * uu, -1) / jnp.where(den > 0.0, den, 1.0), lo_k)
+    cand = jnp.clip(s_star, lo_k, hi_k)  # (..., 7) each piece's minimiser
+    x = p0[..., None, :] + cand[..., None] * u[..., None, :]
+    dist2 = jnp.sum((x - jnp.clip(x, lower[..., None, :], upper[..., None, :])) ** 2, -1)
+    return jnp.take_along_axis(cand, jnp.argmin(dist2, axis=-1)[..., None], axis=-1)[..., 0]
+
+
+def segment_box(p0, J_0, p1, J_1, lower, upper):
+    """Distance (m) between a robot segment p0–p1 (..., 3) (a point when p0 = p1), with
+    endpoint Jacobians J (..., 3, n), and a static axis-aligned box [lower, upper] (..., 3);
+    0 where they meet. Returns d (...,) and J (..., n) = nᵀ J_{c}, c the segment's closest
+    point."""
+    s = segment_box_param(p0, p1, lower, upper)
+    x = p0 + s[..., None] * (p1 - p0)
+    d, n = _safe_norm(x - jnp.clip(x, lower, upper))
+    return d, _rowvec_mat(n, _lerp_jac(J_0, J_1, s))
