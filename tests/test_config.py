@@ -180,7 +180,7 @@ BAD_ROBOTS = {
     ),
     "unknown key": (
         ("name: corin\n", "name: corin\nversion: 2\n"),
-        "version: unknown key (expected one of: name, torso, legs, actuator)",
+        "version: unknown key (expected one of: name, torso, legs, actuator, self_collision)",
     ),
     "torque limit": (
         ("torque_limit: 6.0", "torque_limit: -1.0"),

@@ -195,3 +195,62 @@ def test_exact_distance_jacobians_match_finite_differences(rng):
     _fd_check(_ss, q, (jnp.asarray(np.stack([a0, a1, b0, b1], 1)), ks))
     p0, p1, lower, upper = _box_cases(rng, n)
     _fd_check(_sb, q, (jnp.asarray(np.stack([p0, p1], 1)), ks[:, :2], jnp.asarray(lower), jnp.asarray(upper)))
+
+
+def _quat_to_mat(r):
+    w, x, y, z = r
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def test_segment_posed_box_against_mujoco(mj, rng):
+    """A capsule against a rotated, shifted box (the torso's): within 1e-9 of
+    ``mj_geomDistance`` wherever the segment stays out of the box, edge and corner cases
+    included (the static cases, posed by a random rigid motion)."""
+    from conftest import random_unit_quaternions
+
+    p0, p1, lower, upper = _box_cases(rng, 600)
+    r = random_unit_quaternions(rng, len(p0))
+    shift = rng.normal(size=(len(p0), 3)) * 0.3
+    centre, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    R = np.stack([_quat_to_mat(x) for x in r])
+    w0 = np.einsum("kij,kj->ki", R, p0 - centre) + shift  # the segment moved with the box
+    w1 = np.einsum("kij,kj->ki", R, p1 - centre) + shift
+    Z, Z4 = np.zeros((len(p0), 3, 1)), np.zeros((len(p0), 4, 1))
+    d, _ = geometry.segment_posed_box(w0, Z, w1, Z, r, shift, Z4, Z, half)
+    model, data = mj
+    gid = model.geom("box").id
+    ref = []
+    for a, b, Rk, t, h in zip(w0, w1, R, shift, half):
+        g = _place_segment(mj, "a", a, b)
+        data.geom_xpos[gid], data.geom_xmat[gid] = t, Rk.ravel()
+        model.geom_size[gid] = h
+        ref.append(_mj_distance(mj, g, gid))
+    static, _ = geometry.segment_box(p0, Z, p1, Z, lower, upper)
+    np.testing.assert_allclose(d, static, atol=1e-12)  # the same pair, seen from the box
+    clear = static > 1e-12
+    assert clear.mean() > 0.5
+    np.testing.assert_allclose(np.asarray(d)[clear] - RA, np.asarray(ref)[clear], atol=TOL, rtol=0)
+
+
+def _pb(q, bases, ks, r0, A, half):
+    """A segment moved by q and a box whose pose moves with q too: r = normalise(r0 + A q[:4] ·
+    0.3), p = q[3:] ∘ k — the Jacobians J_r, J_p of that map."""
+    p, J = _with_jacobians(q, bases, ks)
+    pose = lambda z: (lambda rr: (rr / jnp.linalg.norm(rr), z[3:] * ks[0, 6:9] + 0.1))(r0 + 0.3 * A @ z)  # noqa: E731
+    r, t = pose(q)
+    J_r, J_p = jax.jacfwd(pose)(q)
+    return geometry.segment_posed_box(p[0], J[0], p[1], J[1], r, t, J_r, J_p, half)
+
+
+def test_segment_posed_box_jacobian_matches_finite_differences(rng):
+    """J of the moving-box distance within 1e-6 of central differences, segment and box both
+    moving with q."""
+    n = 300
+    q = jnp.asarray(rng.normal(size=(n, 6)) * 0.1)
+    ks = jnp.asarray(rng.normal(size=(n, 2, 9)))
+    p0, p1, lower, upper = _box_cases(rng, n)
+    r0 = jnp.asarray(rng.normal(size=(n, 4)))
+    A = jnp.asarray(rng.normal(size=(n, 4, 6)))
+    _fd_check(_pb, q, (jnp.asarray(np.stack([p0, p1], 1)), ks, r0, A, jnp.asarray(0.5 * (upper - lower))))

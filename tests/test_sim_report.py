@@ -45,3 +45,20 @@ def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, c
     assert [(r["controller"], r["physics"]) for r in d["reports"]] == [("force", True), ("servo", True)]
     rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| . |")]
     assert [row[1] for row in rows] == ["force", "servo"]  # the plan folder itself: named "."
+
+
+def test_a_plan_made_with_a_planner_file_of_ones_own_is_checked_under_that_file(tmp_path):
+    """``plan_scenario`` (what ``vfi-jax validate`` checks a plan against) reloads the
+    planner file a plan recorded, not only the built-in presets: here one that turns the
+    capsule self-collision rows on; the built-in of the recorded name where the file is gone."""
+    from types import SimpleNamespace
+
+    from vfi_jax.sim.report import plan_scenario
+
+    path = tmp_path / "capsules.yaml"
+    path.write_text("base: default\npreset: true\nposture:\n  self_collision: capsules\n")
+    meta = {"scenario": "flat_ground", "preset": "capsules", "preset_source": str(path)}
+    sc = plan_scenario(SimpleNamespace(meta=meta))
+    assert sc.params.self_collision == "capsules" and sc.preset_source == str(path)
+    gone = plan_scenario(SimpleNamespace(meta={**meta, "preset": "paper", "preset_source": str(tmp_path / "x.yaml")}))
+    assert gone.preset == "paper" and gone.params.self_collision == "feet"

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vfi_jax import dq, geometry
 
@@ -140,6 +141,39 @@ def self_collision(feet, J_feet, pairs, rho, eta, b, mask=True) -> Rows:
     D = jnp.sum(diff**2, -1)
     J = 2.0 * jnp.einsum("ki,kin->kn", diff, J_feet[ia] - J_feet[ib])
     return keep_out(D - rho**2, J, eta, sq_buffer_out(rho, b), mask)
+
+
+def capsule_clearances(ends, J_ends, radius, pairs, r, p, half):
+    """Clearances (k,) (m) of capsule pairs and their Jacobians (k, n): the exact distance
+    less both radii (``geometry.segment_segment``; against the trunk box of half extents
+    ``half`` (3,) at torso rotation r (4,) and position p (3,), ``geometry.segment_posed_box``),
+    in the order of ``pairs``.
+
+    Args: ends (n_c, 2, 3) capsule endpoints (``robot.capsules``), J_ends (n_c, 2, 3, n),
+    radius (n_c,); pairs: static (a, b) capsule indices, b = −1 (``robot.TORSO_BOX``) for
+    the trunk box (the torso's coordinates are q[0:7]).
+    """
+    n = J_ends.shape[-1]
+    links = np.array([ab for ab in pairs if min(ab) >= 0], int).reshape(-1, 2)
+    trunk = np.array([max(ab) for ab in pairs if min(ab) < 0], int)
+    d_l, J_l = geometry.segment_segment(*(x for i in (links[:, 0], links[:, 1]) for e in (0, 1)
+                                          for x in (ends[i, e], J_ends[i, e])))
+    d_l = d_l - radius[links[:, 0]] - radius[links[:, 1]]
+    J_r = jnp.zeros((4, n), ends.dtype).at[:, :4].set(jnp.eye(4, dtype=ends.dtype))
+    J_p = jnp.zeros((3, n), ends.dtype).at[:, 4:7].set(jnp.eye(3, dtype=ends.dtype))
+    d_t, J_t = geometry.segment_posed_box(ends[trunk, 0], J_ends[trunk, 0], ends[trunk, 1], J_ends[trunk, 1],
+                                          r, p, J_r, J_p, half)
+    links_first = [k for k, ab in enumerate(pairs) if min(ab) >= 0] + [k for k, ab in enumerate(pairs) if min(ab) < 0]
+    order = np.argsort(links_first)
+    return jnp.concatenate([d_l, d_t - radius[trunk]])[order], jnp.concatenate([J_l, J_t])[order]
+
+
+def self_collision_capsules(ends, J_ends, radius, pairs, r, p, half, clearance, eta, b) -> Rows:
+    """Eq. (9) for capsule pairs (links of different legs, a link and the trunk): keep-out
+    rows on :func:`capsule_clearances` − ``clearance`` (m, a scalar or one per pair) ≥ 0,
+    one per pair in their order."""
+    d, J = capsule_clearances(ends, J_ends, radius, pairs, r, p, half)
+    return keep_out(d - clearance, J, eta, b)
 
 
 # ---------------------------------------------------------------------------------

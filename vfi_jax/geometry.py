@@ -22,6 +22,7 @@ a keep-in row is J q̇ ≤ −η (d − d_safe + b) + s (eq. 4).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from vfi_jax import dq
@@ -211,3 +212,22 @@ def segment_box(p0, J_0, p1, J_1, lower, upper):
     x = p0 + s[..., None] * (p1 - p0)
     d, n = _safe_norm(x - jnp.clip(x, lower, upper))
     return d, _rowvec_mat(n, _lerp_jac(J_0, J_1, s))
+
+
+def segment_posed_box(p0, J_0, p1, J_1, r, p, J_r, J_p, half):
+    """Distance (m) between a robot segment p0–p1 (..., 3) and a box of half extents
+    ``half`` (3,) centred on a moving frame with unit quaternion r (..., 4) and origin p
+    (..., 3) (the torso's box), its Jacobians J_r (..., 4, n) and J_p (..., 3, n); endpoint
+    Jacobians J (..., 3, n). Exact as :func:`segment_box`, in the box's frame. Returns d
+    (...,) and J (..., n) = nᵀ (J_x − J_c), x the segment's closest point and c the box's
+    (a point fixed in the frame: ċ = ∂(r c_b r*)/∂r ṙ + ṗ, c_b its box coordinates)."""
+    to_box = lambda x: dq.rotate(dq.qconj(r), x - p)  # noqa: E731
+    l0, l1 = to_box(p0), to_box(p1)
+    s = segment_box_param(l0, l1, -half, half)
+    c_b = jnp.clip(l0 + s[..., None] * (l1 - l0), -half, half)
+    x = p0 + s[..., None] * (p1 - p0)
+    c = dq.rotate(r, c_b) + p
+    d, n = _safe_norm(x - c)
+    dc_dr = jnp.vectorize(jax.jacfwd(dq.rotate), signature="(4),(3)->(3,4)")(r, c_b)
+    J_c = jnp.einsum("...ij,...jn->...in", dc_dr, J_r) + J_p
+    return d, _rowvec_mat(n, _lerp_jac(J_0, J_1, s) - J_c)

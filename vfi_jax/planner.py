@@ -457,7 +457,8 @@ def assemble(sc, seed, root, trace, counters, wall) -> Plan:
     final = trace.moves[-1][1] if trace.moves else root
     nq = q.shape[1]
     meta = {
-        "scenario": sc.name, "scenario_source": sc.source, "preset": sc.preset, "seed": seed,
+        "scenario": sc.name, "scenario_source": sc.source, "preset": sc.preset,
+        "preset_source": sc.preset_source, "seed": seed,
         "horizon": sc.search.horizon,
         "deepening": sc.search.deepening, "target": sc.search.target,
         "balance_weight": sc.search.balance_weight,

@@ -57,8 +57,11 @@ _EZ = np.array([0.0, 0.0, 1.0])
 # ----------------------------------------------------------------------------------
 
 
-def _static():
-    return field(metadata={"static": True})
+def _static(**kw):
+    return field(metadata={"static": True}, **kw)
+
+
+TORSO_BOX = -1  # in Robot.self_collision_pairs: the trunk box (``torso_box``, centred on the torso frame)
 
 
 @jax.tree_util.register_dataclass
@@ -107,6 +110,8 @@ class Robot:
     point_body: tuple[int, ...] = _static()
     segment_names: tuple[str, ...] = _static()
     segment_body: tuple[int, ...] = _static()
+    # (a, b) pairs of capsule indices (``capsule_names``; TORSO_BOX: the trunk box) kept apart by (9)
+    self_collision_pairs: tuple[tuple[int, int], ...] = _static(default=())
 
     @property
     def n_legs(self) -> int:
@@ -380,6 +385,55 @@ def kinematics_jacobians(robot: Robot, q) -> Kinematics:
     """Only the Jacobians of ``kinematics_and_jacobians``: a ``Kinematics`` whose fields carry
     a trailing axis of size n_q, for ``q`` (*batch, n_q)."""
     return kinematics_and_jacobians(robot, q)[1]
+
+
+# ----------------------------------------------------------------------------------
+# Capsules: the collision segments and the foot spheres, as one list
+# ----------------------------------------------------------------------------------
+
+
+def capsule_names(robot: Robot) -> tuple[str, ...]:
+    """Names of the capsules: the collision segments (``segment_names``), then each leg's
+    foot sphere (``<leg>_foot``), a capsule of zero length."""
+    return robot.segment_names + tuple(f"{leg}_foot" for leg in robot.leg_names)
+
+
+def capsule_bodies(robot: Robot) -> tuple[int, ...]:
+    """Body index (``body_names``) of each capsule of :func:`capsule_names`."""
+    return robot.segment_body + tuple(robot.body_index(leg, "foot") for leg in robot.leg_names)
+
+
+def capsule_radius(robot: Robot) -> jax.Array:
+    """Radius (n_c,) of each capsule of :func:`capsule_names` (m)."""
+    return jnp.concatenate([robot.segment_radius, robot.foot_radius])
+
+
+def capsules(kin: Kinematics) -> jax.Array:
+    """Endpoints (n_c, 2, 3) of the capsules of :func:`capsule_names` from ``kin`` (world, m);
+    from a Jacobian ``Kinematics`` their Jacobians (n_c, 2, 3, n_q)."""
+    return jnp.concatenate([kin.segments, jnp.stack([kin.feet, kin.feet], axis=1)], axis=0)
+
+
+def _parent(body: int) -> int:
+    """The body a joint joins ``body`` to: the torso for a coxa, else the previous link."""
+    return 0 if (body - 1) % 4 == 0 else body - 1
+
+
+def candidate_self_collision_pairs(robot: Robot) -> tuple[tuple[int, int], ...]:
+    """Every capsule pair that (9) could keep apart: two capsules of bodies that are neither
+    the same nor joined by a joint, and each capsule with the trunk box (``TORSO_BOX``)
+    unless its body is a coxa (jointed to the torso). ``scripts/self_collision_pairs.py``
+    sweeps the joint ranges to keep those that can meet (``Robot.self_collision_pairs``)."""
+    bodies = capsule_bodies(robot)
+    out = []
+    for i, a in enumerate(bodies):
+        for j in range(i + 1, len(bodies)):
+            b = bodies[j]
+            if a != b and _parent(a) != b and _parent(b) != a:
+                out.append((i, j))
+        if _parent(a) != 0:
+            out.append((i, TORSO_BOX))
+    return tuple(out)
 
 
 # ----------------------------------------------------------------------------------

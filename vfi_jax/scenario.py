@@ -91,6 +91,7 @@ class Scenario:
     search: SearchSettings
     friction: float
     preset: str = "default"  # the planner file it is planned with (configs/planner/<preset>.yaml)
+    preset_source: str = ""  # that file's path, so that a plan made with a file of one's own can be reloaded
     problem: pm.Problem | None = field(repr=False, default=None)
 
 

@@ -25,7 +25,7 @@ from vfi_jax.config.schema import (
     load,
     packaged,
 )
-from vfi_jax.robot import LEG_BODIES, Robot
+from vfi_jax.robot import LEG_BODIES, TORSO_BOX, Robot
 
 DEFAULT_ROBOT = packaged("robots", "corin.yaml")
 
@@ -72,6 +72,8 @@ ROBOT_SCHEMA = Record(
         "torso": Record({**_BODY, "box": Vector(3, positive=True)}),
         "legs": Table(_LEG, min_len=1),
         "actuator": Field(_ACTUATOR, None),  # absent: no torque limit
+        # capsule pairs kept apart by (9) beside the feet's (scripts/self_collision_pairs.py); absent: none
+        "self_collision": Field(Record({"pairs": Field(List(List(Str())), ())}), {"pairs": ()}),
     }
 )
 
@@ -173,4 +175,21 @@ def _build(data: dict, source: str) -> Robot:
         point_body=tuple(p[1] for p in points),
         segment_names=tuple(s[0] for s in segments),
         segment_body=tuple(s[1] for s in segments),
+        self_collision_pairs=_pairs(data["self_collision"]["pairs"], [s[0] for s in segments]
+                                    + [f"{leg}_foot" for leg in legs], source),
     )
+
+
+def _pairs(pairs, names, source: str) -> tuple[tuple[int, int], ...]:
+    """``self_collision.pairs`` (lists of two capsule names, or ``torso`` for the trunk box)
+    → capsule index pairs (robot.TORSO_BOX for the trunk)."""
+    index = {n: i for i, n in enumerate(names)} | {"torso": TORSO_BOX}
+    out = []
+    for k, pair in enumerate(pairs):
+        _check(len(pair) == 2 and pair[0] != pair[1], source, f"self_collision.pairs[{k}]",
+               "expected two different capsule names")
+        for name in pair:
+            _check(name in index, source, f"self_collision.pairs[{k}]",
+                   f"unknown capsule {name!r}; expected torso or one of {', '.join(names)}")
+        out.append((index[pair[0]], index[pair[1]]))
+    return tuple(out)

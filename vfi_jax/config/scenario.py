@@ -211,6 +211,7 @@ def load_scenario(name_or_path=DEFAULT_SCENARIO, planner: str | None = None) -> 
         start_std_yaw=d["start"]["std"]["yaw"], goal=d["goal"]["torso"], goal_tolerance=d["goal"]["tolerance"],
         goal_height_tolerance=d["goal"]["height_tolerance"],
         search=search, friction=d["friction"], preset=Path(str(planner_path)).stem,
+        preset_source=str(planner_path),
     )
     sc = with_problem(sc)
     start_stance(sc, start_configuration(sc, seed=None))  # the mean start must be valid

@@ -20,7 +20,7 @@ from vfi_jax.environment import active_obstacles
 from vfi_jax.guide import desired_orientation
 from vfi_jax.posture.call import Call, feet_onehot, foi_distances, prepare
 from vfi_jax.posture.types import LIFT, PLACE, TRANSITION, PostureParams, Problem, Stance
-from vfi_jax.robot import POS, ROT, Robot, kinematics_and_jacobians
+from vfi_jax.robot import POS, ROT, Robot, capsule_radius, capsules, kinematics_and_jacobians
 from vfi_jax.support import com_margin
 
 
@@ -45,6 +45,21 @@ def _collision_primitives(robot: Robot, kin, jac, params: PostureParams):
     dsafe = jnp.concatenate([jnp.full(n_body, params.d_safe), jnp.full(robot.n_legs, params.foot_d_safe)])
     mask = jnp.concatenate([jnp.ones(non_foot.shape[0], bool), ~at_foot, jnp.ones(robot.n_legs, bool)])
     return pts, jps, rad, dsafe, mask
+
+
+def _self_collision(robot: Robot, p: PostureParams, q, kin, jac, nearest: bool):
+    """(9): the feet's 15 pairs (``self_collision: feet``), or the robot's capsule pairs
+    (``capsules``; with ``nearest`` only the ``self_collision_rows`` nearest to contact)."""
+    if p.self_collision == "feet" or not robot.self_collision_pairs:
+        pairs = tuple((i, j) for i in range(robot.n_legs) for j in range(i + 1, robot.n_legs))
+        rho = 2.0 * jnp.max(robot.foot_radius) + p.foot_clearance
+        return C.self_collision(kin.feet, jac.feet, pairs, rho, p.eta_d, p.b_d)
+    n_seg = len(robot.segment_names)
+    feet = [min(ab) >= n_seg for ab in robot.self_collision_pairs]
+    clearance = jnp.where(jnp.array(feet), p.foot_clearance, p.d_safe)
+    rows = C.self_collision_capsules(capsules(kin), capsules(jac), capsule_radius(robot), robot.self_collision_pairs,
+                                     q[ROT], q[POS], 0.5 * robot.torso_box, clearance, p.eta_d, p.b_d)
+    return C.nearest(rows, p.self_collision_rows) if nearest else rows
 
 
 def configuration_limits(robot: Robot) -> tuple[jax.Array, jax.Array]:
@@ -79,9 +94,7 @@ def _row_blocks(problem: Problem, call: Call, q, kin, jac, stage, inside=None, n
     if nearest:
         rows[0] = C.nearest(rows[0], p.collision_rows)
 
-    pairs = tuple((i, j) for i in range(n_legs) for j in range(i + 1, n_legs))
-    rho = 2.0 * jnp.max(robot.foot_radius) + p.foot_clearance
-    rows.append(C.self_collision(kin.feet, jac.feet, pairs, rho, eta, b))
+    rows.append(_self_collision(robot, p, q, kin, jac, nearest))
 
     # (10): Π_balance = Π_without in every stage (§4.2); while lifting the FOI still
     # carries load, so the check uses Π_with (extra check below) instead of these rows.

@@ -81,6 +81,11 @@ class PostureParams:
     # QP (6) keeps the collision rows (8) of this many (point, face) pairs nearest to contact (0: all);
     # the validity check of a step keeps all of them
     collision_rows: int = 64
+    # (9): "feet", the foot spheres' 15 pairs; "capsules", the robot's self_collision.pairs (links, feet and
+    # the trunk box, exact capsule distances, d_safe apart; feet foot_clearance apart), of which QP (6)
+    # keeps the self_collision_rows nearest to contact and the validity check all
+    self_collision: str = "feet"
+    self_collision_rows: int = 16
     qp_backend: str = "ipm"  # vfi_jax.qp.solve_posture_qp's backend: ipm, pallas, cuda (GPU) or jaxopt_osqp
     qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.qp.cholesky; "auto": qp's default)
     qp_compact: bool = True  # vmapped batches compact their unfinished calls and QP solves (vfi_jax.batching)

@@ -20,10 +20,12 @@ from vfi_jax.sim.validate import kinematic_checks
 
 
 def plan_scenario(plan):
-    """The scenario a plan was made on: its recorded source file if it still exists,
-    else the built-in scenario of its name."""
-    src = plan.meta.get("scenario_source")
-    return load_scenario(src if src and Path(src).is_file() else plan.meta["scenario"], planner=plan.meta.get("preset"))
+    """The scenario a plan was made on: its recorded source file if it still exists, else
+    the built-in scenario of its name; planned with its recorded planner file likewise, else
+    the built-in preset of its name."""
+    src, pre = plan.meta.get("scenario_source"), plan.meta.get("preset_source")
+    return load_scenario(src if src and Path(src).is_file() else plan.meta["scenario"],
+                         planner=pre if pre and Path(pre).is_file() else plan.meta.get("preset"))
 
 
 def validate_plan(plan, scenario=None, sim=None, physics=True, name=None) -> dict:
