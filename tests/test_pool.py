@@ -155,7 +155,7 @@ def test_padding_gives_scenarios_of_one_parameter_set_one_shape():
     assert [p.name for p in padded] == names
     # flat and chimney share posture parameters; stepping_stones and gap_crossing keep a larger balance margin
     assert scm.shape(padded[0]) == scm.shape(padded[1]) == scm.shape(scs[1])
-    assert scm.shape(padded[2]) == scm.shape(padded[3]) == scm.Shape(12, 5, 8, 4, 2)
+    assert scm.shape(padded[2]) == scm.shape(padded[3]) == scm.Shape(12, 5, 8, 4, 2, 2)
     assert pool._compile_key(padded[0]) == pool._compile_key(padded[1]) != pool._compile_key(padded[2])
     flat, big = padded[0], scs[1]
     np.testing.assert_array_equal(np.asarray(flat.env.obstacle_mask).sum(), np.asarray(scs[0].env.obstacle_mask).sum())

@@ -28,8 +28,10 @@ point inside all faces are active and violated, so "no active face is crossed" i
 "not inside". A plane with no activation planes (an infinite floor or wall) is always
 active. Activation is evaluated per robot point from the current configuration, so the
 selection is a pure function of q (``active_obstacles``). Limitation: points are
-checked, not whole segments, so a link could cut an outside corner between two samples;
-the robot's collision points are chosen dense enough for the scenarios (docs).
+checked, not whole segments, so a link can cut a box's edge between its endpoints. The
+faces of a box therefore also remember the box (``Face.box``), and the environment keeps
+the boxes (``Environment.boxes``) for the exact model (``posture.collision: capsules``),
+which measures each link's distance to each box, edges and corners included.
 
 All arrays are padded to fixed counts with boolean masks, so environments of different
 sizes share compiled code.
@@ -37,6 +39,7 @@ sizes share compiled code.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import jax
@@ -62,6 +65,7 @@ class Face:
     point: np.ndarray
     activation: tuple = ()
     name: str = ""
+    box: tuple | None = None  # ((lower), (upper)) of the axis-aligned box it bounds, if any
 
 
 @dataclass(frozen=True)
@@ -107,7 +111,8 @@ def box_obstacle(lower, upper, name=""):
         e = np.eye(3)[axis]
         faces.append((e, hi))
         faces.append((-e, lo))
-    return convex_obstacle(faces, name)
+    box = (tuple(lo.tolist()), tuple(hi.tolist()))
+    return [dataclasses.replace(f, box=box) for f in convex_obstacle(faces, name)]
 
 
 def rectangle_surface(centre, normal, u_axis, half_extents, friction=1.0, name=""):
@@ -169,6 +174,10 @@ class Environment:
         bounds_mask: (S, V) bool.
         centroids: (S, 3) patch centroids (m), for the line l_con (§4.3).
         friction: (S,) μ of each surface.
+        boxes: (K, 2, 3) the axis-aligned box obstacles [lower, upper] (m), whose faces are
+            among ``obstacles`` too (exact distances: ``posture.collision: capsules``).
+        box_mask: (K,) bool, real boxes.
+        face_of_box: (P,) bool, the faces that bound one of ``boxes``.
     """
 
     obstacles: jax.Array
@@ -181,6 +190,9 @@ class Environment:
     bounds_mask: jax.Array
     centroids: jax.Array
     friction: jax.Array
+    boxes: jax.Array
+    box_mask: jax.Array
+    face_of_box: jax.Array
 
     @property
     def n_obstacles(self) -> int:
@@ -201,13 +213,23 @@ def _padding_plane():
     return _plane_np([0.0, 0.0, 1.0], [0.0, 0.0, 0.0])
 
 
-def make_environment(faces, surfaces, n_obstacles=None, n_activation=None, n_surfaces=None, n_bounds=None):
-    """Pad lists of :class:`Face` and :class:`Surface` into an :class:`Environment`.
+def make_environment(faces, surfaces, n_obstacles=None, n_activation=None, n_surfaces=None, n_bounds=None,
+                     n_boxes=None):
+    """Pad lists of :class:`Face` and :class:`Surface` into an :class:`Environment`; the
+    boxes are those the faces bound (``Face.box``, in order of first appearance).
 
     Pad sizes default to the counts given (at least 1 each) — pass larger ones to share
     compiled code between environments.
     """
     faces, surfaces = list(faces), list(surfaces)
+    box_list = list(dict.fromkeys(f.box for f in faces if f.box is not None))
+    K = n_boxes or max(1, len(box_list))
+    if len(box_list) > K:
+        raise ValueError(f"environment has {len(box_list)} boxes, pad size {K}")
+    boxes = np.tile(np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]]) * 1e3, (K, 1, 1))  # padding: far below
+    boxes[:, :, 2] -= 1e4
+    boxes[:len(box_list)] = np.asarray(box_list, float).reshape(-1, 2, 3)
+    box_mask = np.arange(K) < len(box_list)
     P = n_obstacles or max(1, len(faces))
     A = n_activation or max([1] + [len(f.activation) for f in faces])
     S = n_surfaces or max(1, len(surfaces))
@@ -261,6 +283,9 @@ def make_environment(faces, surfaces, n_obstacles=None, n_activation=None, n_sur
         bounds_mask=jnp.asarray(bmask),
         centroids=jnp.asarray(cent),
         friction=jnp.asarray(mu),
+        boxes=jnp.asarray(boxes),
+        box_mask=jnp.asarray(box_mask),
+        face_of_box=jnp.asarray(np.r_[[f.box is not None for f in faces], np.zeros(P - len(faces), bool)]),
     )
 
 

@@ -222,13 +222,14 @@ def with_params(sc: Scenario, **changes) -> Scenario:
 class Shape:
     """The padded sizes of a scenario's problem (its compiled shapes): obstacle faces P,
     activation planes per face A, contact patches S, boundary planes per patch V, guide
-    waypoints W (``environment.make_environment``, ``guide.make_guide``)."""
+    waypoints W, box obstacles K (``environment.make_environment``, ``guide.make_guide``)."""
 
     P: int
     A: int
     S: int
     V: int
     W: int
+    K: int = 1
 
     def join(self, other: Shape) -> Shape:
         """The smallest shape that holds both."""
@@ -239,7 +240,7 @@ def shape(sc: Scenario) -> Shape:
     """The padded sizes of ``sc``'s environment and guide."""
     e = sc.env
     return Shape(e.obstacles.shape[0], e.activation.shape[1], e.surfaces.shape[0], e.bounds.shape[1],
-                 sc.guide.n_waypoints)
+                 sc.guide.n_waypoints, e.boxes.shape[0])
 
 
 def pad_to(sc: Scenario, size: Shape) -> Scenario:
@@ -254,7 +255,7 @@ def pad_to(sc: Scenario, size: Shape) -> Scenario:
         raise ValueError(f"pad_to: {sc.name} has shape {own}, larger than {size} somewhere")
     if own == size:
         return sc
-    env = envm.make_environment(sc.faces, sc.surfaces, size.P, size.A, size.S, size.V)
+    env = envm.make_environment(sc.faces, sc.surfaces, size.P, size.A, size.S, size.V, size.K)
     g = sc.guide
     n_feet, n_torso = np.asarray(g.n_feet_waypoints), int(g.n_torso_waypoints)
     guide = gm.make_guide([np.asarray(g.feet)[i, :n_feet[i]] for i in range(len(n_feet))],

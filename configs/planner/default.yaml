@@ -43,6 +43,8 @@ posture:
                         # step's validity check all of them (0: all in the QP too). chimney_walking's first
                         # layer: 1,293 rows a QP become 157, 4.4x faster on 2 cores, the same statuses and
                         # QP counts, q within 1e-7 (docs/posture.md); one-plane scenarios have fewer than 64
+  collision: points      # (8): robot points against the faces Π_obj(q); capsules: links, feet and trunk against
+                         # each box by exact distances (edges and corners too), points against single faces
   self_collision: feet   # (9) between the foot spheres, as before; capsules: the robot YAML's 152 capsule pairs
                          # (links, feet, trunk box; exact distances), measured in benchmarks/RESULTS.md
   self_collision_rows: 16  # with capsules: QP (6) keeps the 16 pairs nearest to contact, the check all

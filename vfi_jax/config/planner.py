@@ -42,7 +42,8 @@ _POSTURE_FIELDS = {
     "transition_steps": _I, "place_steps": _I,
     "max_attempts": _I, "place_tol": cfg.Float(min=0.0), "place_stall": _I,
     "trajectory_length": cfg.Int(min=2), "contact_rows": cfg.Str(choices=("linear", "squared")),
-    "collision_rows": cfg.Int(min=0), "self_collision": cfg.Str(choices=("feet", "capsules")),
+    "collision_rows": cfg.Int(min=0), "collision": cfg.Str(choices=("points", "capsules")),
+    "self_collision": cfg.Str(choices=("feet", "capsules")),
     "self_collision_rows": cfg.Int(min=0),
     "blocking": cfg.Table(cfg.Nullable(cfg.Str())),
 }

@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vfi_jax import constraints as C
-from vfi_jax import dq
+from vfi_jax import dq, geometry
 from vfi_jax.environment import active_obstacles
 from vfi_jax.guide import desired_orientation
 from vfi_jax.posture.call import Call, feet_onehot, foi_distances, prepare
@@ -45,6 +46,41 @@ def _collision_primitives(robot: Robot, kin, jac, params: PostureParams):
     dsafe = jnp.concatenate([jnp.full(n_body, params.d_safe), jnp.full(robot.n_legs, params.foot_d_safe)])
     mask = jnp.concatenate([jnp.ones(non_foot.shape[0], bool), ~at_foot, jnp.ones(robot.n_legs, bool)])
     return pts, jps, rad, dsafe, mask
+
+
+_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+_EDGES = np.array([(i, j) for i in range(8) for j in range(i + 1, 8) if np.sum(_CORNERS[i] != _CORNERS[j]) == 1])
+
+
+def _box_collision(robot: Robot, p: PostureParams, env, q, kin, jac):
+    """(8) against each box obstacle by exact distances (``collision: capsules``): every
+    capsule (links, ``d_safe``; feet, ``foot_d_safe``), the trunk box's 12 edges and each box's
+    12 edges against the trunk, (24 + 12 + 12) · K rows."""
+    nq, K = q.shape[0], env.boxes.shape[0]
+    lo, hi = env.boxes[:, 0], env.boxes[:, 1]
+    ends, J_ends = capsules(kin), capsules(jac)
+    d, J = geometry.segment_box(ends[:, None, 0], J_ends[:, None, 0], ends[:, None, 1], J_ends[:, None, 1], lo, hi)
+    n_seg = len(robot.segment_names)
+    clear = jnp.concatenate([jnp.full(n_seg, p.d_safe), jnp.full(robot.n_legs, p.foot_d_safe)])
+    blocks = [((d - capsule_radius(robot)[:, None] - clear[:, None]).reshape(-1), J.reshape(-1, nq),
+               jnp.broadcast_to(env.box_mask, d.shape).reshape(-1))]
+    half = 0.5 * robot.torso_box
+    corner = lambda z, c: dq.rotate(z[:4], c) + z[4:7]  # noqa: E731  a trunk point, from the torso coordinates
+    local = _CORNERS * half
+    world = jax.vmap(corner, (None, 0))(q[:7], local)
+    J_world = jnp.zeros((8, 3, nq), q.dtype).at[..., :7].set(jax.vmap(jax.jacfwd(corner), (None, 0))(q[:7], local))
+    e0, e1 = _EDGES[:, 0], _EDGES[:, 1]
+    d, J = geometry.segment_box(world[e0, None], J_world[e0, None], world[e1, None], J_world[e1, None], lo, hi)
+    blocks.append(((d - p.d_safe).reshape(-1), J.reshape(-1, nq), jnp.broadcast_to(env.box_mask, d.shape).reshape(-1)))
+    box_corners = lo[:, None] + (_CORNERS[None] > 0) * (hi - lo)[:, None]  # (K, 8, 3)
+    zero = jnp.zeros((K, 12, 3, nq), q.dtype)
+    J_r = jnp.zeros((4, nq), q.dtype).at[:, :4].set(jnp.eye(4, dtype=q.dtype))
+    J_p = jnp.zeros((3, nq), q.dtype).at[:, 4:7].set(jnp.eye(3, dtype=q.dtype))
+    d, J = geometry.segment_posed_box(box_corners[:, e0], zero, box_corners[:, e1], zero, q[ROT], q[POS], J_r, J_p,
+                                      half)
+    blocks.append(((d - p.d_safe).reshape(-1), J.reshape(-1, nq), jnp.repeat(env.box_mask, 12)))
+    dd, JJ, mm = (jnp.concatenate(x) for x in zip(*blocks))
+    return C.keep_out(dd, JJ, p.eta_d, p.b_d, mm)
 
 
 def _self_collision(robot: Robot, p: PostureParams, q, kin, jac, nearest: bool):
@@ -90,7 +126,11 @@ def _row_blocks(problem: Problem, call: Call, q, kin, jac, stage, inside=None, n
 
     pts, J_pts, rad, dsafe, pmask = _collision_primitives(robot, kin, jac, p)
     active = active_obstacles(env, pts) & pmask[:, None]
+    if p.collision == "capsules":  # the boxes' faces give way to exact distances
+        active = active & ~env.face_of_box[None, :]
     rows = [C.collision(pts, J_pts, rad, dsafe, env.obstacles, active, eta, b)]
+    if p.collision == "capsules":
+        rows[0] = C.stack([rows[0], _box_collision(robot, p, env, q, kin, jac)])
     if nearest:
         rows[0] = C.nearest(rows[0], p.collision_rows)
 

@@ -81,6 +81,10 @@ class PostureParams:
     # QP (6) keeps the collision rows (8) of this many (point, face) pairs nearest to contact (0: all);
     # the validity check of a step keeps all of them
     collision_rows: int = 64
+    # (8): "points", the robot's points against the obstacle faces Π_obj(q) (the paper's); "capsules",
+    # the link capsules, foot spheres and trunk box against each box obstacle by exact distances (its
+    # edges and corners too), the points against the single faces (half-spaces) only
+    collision: str = "points"
     # (9): "feet", the foot spheres' 15 pairs; "capsules", the robot's self_collision.pairs (links, feet and
     # the trunk box, exact capsule distances, d_safe apart; feet foot_clearance apart), of which QP (6)
     # keeps the self_collision_rows nearest to contact and the validity check all
