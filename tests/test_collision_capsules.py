@@ -70,12 +70,20 @@ def test_capsule_rows_against_mujoco_in_chimney_walking(rng):
     obstacles, no single faces): the largest violation of (8) equals, within 1e-9, the
     worst clearance MuJoCo measures between a robot geom of the exported scene (link
     capsules, foot spheres, trunk box) and an obstacle geom, less that geom's clearance
-    (``d_safe``; feet ``foot_d_safe``), wherever no geom pierces a box."""
+    (``d_safe``; feet ``foot_d_safe``), wherever no geom pierces a box. The tibia geoms are
+    cut back to where they leave their foot sphere, as the rows' are (the two hold the same
+    points as the whole tibia)."""
     from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 
     sc = scm.with_params(scfg.load_scenario("chimney_walking"), collision="capsules")
     assert bool(np.all(np.asarray(sc.env.face_of_box)[np.asarray(sc.env.obstacle_mask)]))
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, load_sim_config()))
+    for leg in sc.robot.leg_names:  # the rows' tibias end where they leave the foot sphere
+        g = model.geom(f"{leg}_tibia_link").id
+        cut = np.sqrt(float(sc.robot.foot_radius[0]) ** 2 - model.geom_size[g, 0] ** 2)
+        assert np.allclose(model.geom_pos[g], [model.geom_size[g, 1], 0, 0])  # along the body's x, knee at 0
+        model.geom_size[g, 1] -= cut / 2
+        model.geom_pos[g, 0] -= cut / 2
     data = mujoco.MjData(model)
     obstacles = [model.geom(f"obstacle_{k}").id for k in range(4)]
     robot = [(model.geom(n).id, sc.params.foot_d_safe if n.endswith("_foot") else sc.params.d_safe)
@@ -98,3 +106,14 @@ def test_capsule_rows_against_mujoco_in_chimney_walking(rng):
         assert m == pytest.approx(worst, abs=1e-9)
         checked += 1
     assert checked >= 10
+
+
+@pytest.mark.parametrize("name", ["chimney_walking", "gap_crossing"])
+def test_the_starts_are_valid_under_the_exact_models(name):
+    """With both exact models every constraint group holds at the mean start: the feet
+    stand on their boxes with the tibias cut back at the foot spheres (a whole tibia capsule
+    ends 4 mm above the surface, inside d_safe, and failed every first call)."""
+    sc = scm.with_params(scfg.load_scenario(name), collision="capsules", self_collision="capsules")
+    q0 = scm.start_configuration(sc, None)
+    m = jax.jit(constraint_margins)(sc.problem, q0, scm.start_stance(sc, q0), 0, 0, 0)
+    assert all(float(v) <= 0.0 for v in m.values()), m

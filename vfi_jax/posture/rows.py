@@ -52,13 +52,34 @@ _CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1
 _EDGES = np.array([(i, j) for i in range(8) for j in range(i + 1, 8) if np.sum(_CORNERS[i] != _CORNERS[j]) == 1])
 
 
+def _outside_the_feet(robot: Robot, feet, ends, J_ends):
+    """Capsules (n_c, 2, 3) and their Jacobians (n_c, 2, 3, n) with every segment that ends
+    at its leg's foot point (``feet`` (n_legs, 3); the tibia) cut back to where it leaves the foot sphere, √(r_f² −
+    r_s²) from the foot point: the foot sphere and the cut capsule hold exactly the points of
+    the whole capsule, but a foot standing on a surface leaves its tibia d_safe clear of it."""
+    n_seg = len(robot.segment_names)
+    leg = np.array([max((b - 1) // 4, 0) for b in robot.segment_body], int)
+    r_f, r_s = robot.foot_radius[leg], robot.segment_radius
+    at_foot = (jnp.sum((ends[:n_seg, 1] - feet[leg]) ** 2, -1) < 1e-18) & (r_s <= r_f)
+    cut = jnp.zeros(ends.shape[0], ends.dtype).at[:n_seg].set(
+        jnp.where(at_foot, jnp.sqrt(jnp.maximum(r_f**2 - r_s**2, 0.0)), 0.0))
+    v = ends[:, 0] - ends[:, 1]
+    length = jnp.linalg.norm(v, axis=-1)
+    u = v / jnp.where(length > 0, length, 1.0)[:, None]
+    J_u = jnp.einsum("cij,cjn->cin", jnp.eye(3) - u[:, :, None] * u[:, None, :], J_ends[:, 0] - J_ends[:, 1]) / \
+        jnp.where(length > 0, length, 1.0)[:, None, None]
+    end = ends[:, 1] + cut[:, None] * u
+    J_end = J_ends[:, 1] + cut[:, None, None] * J_u
+    return ends.at[:, 1].set(end), J_ends.at[:, 1].set(J_end)
+
+
 def _box_collision(robot: Robot, p: PostureParams, env, q, kin, jac):
     """(8) against each box obstacle by exact distances (``collision: capsules``): every
     capsule (links, ``d_safe``; feet, ``foot_d_safe``), the trunk box's 12 edges and each box's
     12 edges against the trunk, (24 + 12 + 12) · K rows."""
     nq, K = q.shape[0], env.boxes.shape[0]
     lo, hi = env.boxes[:, 0], env.boxes[:, 1]
-    ends, J_ends = capsules(kin), capsules(jac)
+    ends, J_ends = _outside_the_feet(robot, kin.feet, capsules(kin), capsules(jac))
     d, J = geometry.segment_box(ends[:, None, 0], J_ends[:, None, 0], ends[:, None, 1], J_ends[:, None, 1], lo, hi)
     n_seg = len(robot.segment_names)
     clear = jnp.concatenate([jnp.full(n_seg, p.d_safe), jnp.full(robot.n_legs, p.foot_d_safe)])
