@@ -54,9 +54,10 @@ _EDGES = np.array([(i, j) for i in range(8) for j in range(i + 1, 8) if np.sum(_
 
 def _outside_the_feet(robot: Robot, feet, ends, J_ends):
     """Capsules (n_c, 2, 3) and their Jacobians (n_c, 2, 3, n) with every segment that ends
-    at its leg's foot point (``feet`` (n_legs, 3); the tibia) cut back to where it leaves the foot sphere, √(r_f² −
-    r_s²) from the foot point: the foot sphere and the cut capsule hold exactly the points of
-    the whole capsule, but a foot standing on a surface leaves its tibia d_safe clear of it."""
+    at its leg's foot point (``feet`` (n_legs, 3): the tibia) cut back to where it leaves the
+    foot sphere, √(r_f² − r_s²) from the foot point. The foot sphere and the cut capsule hold
+    the same points as the whole capsule, but a foot standing on a surface now leaves its
+    tibia d_safe clear of it."""
     n_seg = len(robot.segment_names)
     leg = np.array([max((b - 1) // 4, 0) for b in robot.segment_body], int)
     r_f, r_s = robot.foot_radius[leg], robot.segment_radius
