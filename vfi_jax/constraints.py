@@ -169,7 +169,7 @@ def capsule_clearances(ends, J_ends, radius, pairs, r, p, half):
 
 
 def self_collision_capsules(ends, J_ends, radius, pairs, r, p, half, clearance, eta, b) -> Rows:
-    """Eq. (9) for capsule pairs (links of different legs, a link and the trunk): keep-out
+    """Eq. (9) for capsule pairs (two links or feet no joint joins, or one and the trunk): keep-out
     rows on :func:`capsule_clearances` − ``clearance`` (m, a scalar or one per pair) ≥ 0,
     one per pair in their order."""
     d, J = capsule_clearances(ends, J_ends, radius, pairs, r, p, half)
