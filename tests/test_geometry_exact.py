@@ -173,16 +173,17 @@ def _sb(q, bases, ks, lower, upper):
     return geometry.segment_box(p[0], J[0], p[1], J[1], lower, upper)
 
 
-def _fd_check(fn, q, args):
-    """J of fn (q, *args) → (d, J), batched over the cases, against central differences of d."""
+def _fd_error(fn, q, args):
+    """J of fn (q, *args) → (d, J), batched over the cases, against central differences of d:
+    the largest |J − J_fd| over the cases away from contact (d > 0.1 mm, where the distance
+    is smooth) and the share of such cases."""
     h = 1e-6
     d, J = jax.jit(jax.vmap(fn))(q, *args)
     steps = jnp.eye(q.shape[1]) * h
     fd = jax.jit(jax.vmap(lambda q, *a: jax.vmap(lambda e: (fn(q + e, *a)[0] - fn(q - e, *a)[0]) / (2 * h))(steps)))(
         q, *args)
-    smooth = np.asarray(d) > 1e-4  # away from contact the distance is smooth
-    assert smooth.mean() > 0.5
-    np.testing.assert_allclose(np.asarray(J)[smooth], np.asarray(fd)[smooth], atol=1e-6, rtol=0)
+    smooth = np.asarray(d) > 1e-4
+    return float(np.max(np.abs(np.asarray(J)[smooth] - np.asarray(fd)[smooth]))), float(smooth.mean())
 
 
 def test_exact_distance_jacobians_match_finite_differences(rng):
@@ -192,9 +193,12 @@ def test_exact_distance_jacobians_match_finite_differences(rng):
     q = jnp.asarray(rng.normal(size=(n, 6)) * 0.1)
     ks = jnp.asarray(rng.normal(size=(n, 4, 9)))
     a0, a1, b0, b1 = _segment_pairs(rng, n)
-    _fd_check(_ss, q, (jnp.asarray(np.stack([a0, a1, b0, b1], 1)), ks))
+    err, share = _fd_error(_ss, q, (jnp.asarray(np.stack([a0, a1, b0, b1], 1)), ks))
+    assert share > 0.5 and err < 1e-6, (err, share)
     p0, p1, lower, upper = _box_cases(rng, n)
-    _fd_check(_sb, q, (jnp.asarray(np.stack([p0, p1], 1)), ks[:, :2], jnp.asarray(lower), jnp.asarray(upper)))
+    err, share = _fd_error(_sb, q, (jnp.asarray(np.stack([p0, p1], 1)), ks[:, :2], jnp.asarray(lower),
+                                    jnp.asarray(upper)))
+    assert share > 0.5 and err < 1e-6, (err, share)
 
 
 def _quat_to_mat(r):
@@ -253,4 +257,5 @@ def test_segment_posed_box_jacobian_matches_finite_differences(rng):
     p0, p1, lower, upper = _box_cases(rng, n)
     r0 = jnp.asarray(rng.normal(size=(n, 4)))
     A = jnp.asarray(rng.normal(size=(n, 4, 6)))
-    _fd_check(_pb, q, (jnp.asarray(np.stack([p0, p1], 1)), ks, r0, A, jnp.asarray(0.5 * (upper - lower))))
+    err, share = _fd_error(_pb, q, (jnp.asarray(np.stack([p0, p1], 1)), ks, r0, A, jnp.asarray(0.5 * (upper - lower))))
+    assert share > 0.5 and err < 1e-6, (err, share)
