@@ -11,7 +11,10 @@ objective gap |f − f*| / max(1, |f*|) over the first ``--n-ref`` problems agai
 ``reference_posture`` (quadprog / DAQP / Clarabel), computed here or read from
 ``--ref-file`` (a JSON list of f*, so a GPU machine without qpsolvers can report gaps).
 
-Rows: ours (float64, float32; cold and warm start), jaxopt BoxOSQP under vmap (through
+Rows: ours (float64, float32; cold and warm start), ours through the generic path
+(``qp.solve_qp`` on ``posture_general``, the same problems with a slack variable on every row,
+with the slacks eliminated and without; float64) beside DAQP on that same form (``daqp_generic``),
+jaxopt BoxOSQP under vmap (through
 ``backend="jaxopt_osqp"``), qpax (a generic dense JAX interior-point method), DAQP /
 quadprog / OSQP / PIQP (dense) / ProxQP (dense, eps_abs 1e-8) / Clarabel one problem at a time
 (qpsolvers, default settings otherwise; OSQP eps 1e-5 with polishing), and ProxQP's own batch
@@ -42,6 +45,7 @@ from vfi_jax.qp.backends import pallas as qp_kernel
 from vfi_jax.qp.problems import (
     posture_cost,
     posture_dense,
+    posture_general,
     posture_violation,
     random_posture_qps,
     reference_posture,
@@ -51,7 +55,7 @@ from vfi_jax.qp.problems import (
 SEED = 20261214
 DRAW = 65536  # problems are the first B of one draw of this many (the draw depends on its size)
 SEQUENTIAL = ("daqp", "quadprog", "osqp", "piqp", "proxqp", "clarabel")  # one problem at a time (qpsolvers)
-BASELINES = ("ours", "boxosqp", "qpax", *SEQUENTIAL, "proxqp_parallel")
+BASELINES = ("ours", "generic", "boxosqp", "qpax", *SEQUENTIAL, "daqp_generic", "proxqp_parallel")
 
 
 def timed(fn, reps):
@@ -131,6 +135,45 @@ def bench_ours(probs, B, dtype, reps, f_ref, warm_probs, chunk, linalg="auto", w
         warm_solved=float(np.mean(np.asarray(r_next.status) == 0)),
     )
     return row
+
+
+def bench_generic(probs, B, reps, f_ref, structure, devices="auto"):
+    """Ours through the generic path, ``qp.solve_qp`` on ``posture_general`` (a slack on every
+    row, slack boxes of exactly the slack a row needs), with ``structure`` "auto" (the slacks
+    eliminated, ``kkt.Separable``) or "dense"; accuracy as the posture rows'."""
+    sub = take(probs, slice(B))
+    args = tuple(jnp.asarray(a) for a in posture_general(sub))
+    first, best, r = timed(lambda: qp.solve_qp(*args, structure=structure, devices=devices), reps)
+    n = probs["J"].shape[-1]
+    x = np.asarray(r.x)
+    viol, worst = accuracy(sub, x[:, :n], x[:, n:], f_ref)
+    its = np.asarray(r.iterations)
+    n_dev = dev.count(devices)
+    return dict(solver=f"ours, generic solve_qp ({structure}, {n_dev} device{'s' * (n_dev > 1)})", dtype="float64",
+                B=B, compile_s=first - best, qps=B / best, viol=viol, gap=worst, it_med=float(np.median(its)),
+                it_max=int(its.max()), solved=float(np.mean(np.asarray(r.status) == 0)))
+
+
+def bench_daqp_generic(probs, n_seq, f_ref, reps=3):
+    """DAQP one problem at a time on the same generic form as ``bench_generic`` (all N = n + m
+    variables, the [0, 0] slack boxes included), best of ``reps`` passes."""
+    import qpsolvers
+
+    sub = take(probs, slice(n_seq))
+    general = posture_general(sub)
+    one = [tuple(a[i] for a in general) for i in range(n_seq)]
+    dt = np.inf
+    for _ in range(reps):
+        t = time.perf_counter()
+        xs = [qpsolvers.solve_qp(P, q, C, u, A, b, lb, ub, solver="daqp") for P, q, A, b, C, _, u, lb, ub in one]
+        dt = min(dt, time.perf_counter() - t)
+    n = probs["J"].shape[-1]
+    ok = [x is not None for x in xs]
+    good = [i for i in range(n_seq) if ok[i]]
+    viol = max(posture_violation(take(sub, i), xs[i][:n], xs[i][n:]) for i in good)
+    worst = max(gap(sub, i, xs[i][:n], xs[i][n:], f_ref) for i in good if i < len(f_ref))
+    return dict(solver="daqp, generic form (qpsolvers)", dtype="float64", B=n_seq, compile_s=0.0, qps=n_seq / dt,
+                viol=viol, gap=worst, it_med=None, it_max=None, solved=float(np.mean(ok)))
 
 
 def bench_boxosqp(probs, B, reps, f_ref):
@@ -337,6 +380,11 @@ def main():
                                            warm=not a.no_warm, compact=co == "on", restart=re == "on",
                                            devices=nd, backend=be))
                     print(fmt(rows[-1]), flush=True)
+        if "generic" in run and B <= caps.get("generic", B):
+            for structure in ("auto", "dense"):
+                for nd in a.devices:
+                    rows.append(bench_generic(probs, B, a.reps, f_ref, structure, nd))
+                    print(fmt(rows[-1]), flush=True)
         if "boxosqp" in run and B <= caps.get("boxosqp", B):
             rows.append(bench_boxosqp(probs, B, max(1, a.reps // 3), f_ref))
             print(fmt(rows[-1]), flush=True)
@@ -347,6 +395,9 @@ def main():
         if name in run:
             rows.append(bench_sequential(probs, name, a.n_seq, f_ref, a.reps))
             print(fmt(rows[-1]), flush=True)
+    if "daqp_generic" in run:
+        rows.append(bench_daqp_generic(probs, a.n_seq, f_ref, a.reps))
+        print(fmt(rows[-1]), flush=True)
     if "proxqp_parallel" in run:
         rows.append(bench_proxqp_parallel(probs, a.n_seq, f_ref, a.reps))
         print(fmt(rows[-1]), flush=True)

@@ -1,11 +1,12 @@
-"""Solve the posture family through the generic dense path (``qp.solve_qp``) and check it against Clarabel.
+"""Solve the posture family through the generic path (``qp.solve_qp``) and check it against Clarabel.
 
-    python scripts/qp_robustness.py                        # seeds 0 1 2, B = 1,024
-    python scripts/qp_robustness.py --seeds 5 --batch 256 --out /tmp/x.json
+    python scripts/qp_robustness.py                        # seeds 0 1 2, B = 1,024, both structures
+    python scripts/qp_robustness.py --seeds 5 --batch 256 --structure dense --out /tmp/x.json
 
 Problems: ``random_posture_qps(default_rng(seed), B)`` in ``posture_general``'s form (a slack
 on every row; slack boxes of exactly the slack a row needs, [0, 0] on hard rows). For each
-seed it prints the statuses by name, the iteration distribution, and against Clarabel
+seed and structure ("auto": the slacks eliminated, ``kkt.Separable``; "dense") it prints the
+statuses by name, the iteration distribution, and against Clarabel
 (qpsolvers, tolerances 1e-12) every problem's violation and objective gap; a problem that is
 not SOLVED is listed with Clarabel's answer, so a failure on a solvable problem is shown as
 one. Writes JSON with the machine and versions (docs/qp.md, "Why 13 of 3,072 failed").
@@ -14,6 +15,7 @@ one. Writes JSON with the machine and versions (docs/qp.md, "Why 13 of 3,072 fai
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import time
 
@@ -40,10 +42,10 @@ def violation(P, q, A, b, C, l, u, lb, ub, x):
                      np.max(np.maximum(lb - x, 0)), np.max(np.maximum(x - ub, 0))))
 
 
-def run_seed(seed, batch):
+def run_seed(seed, batch, structure="auto"):
     probs = posture_general(random_posture_qps(np.random.default_rng(seed), batch))
     t = time.perf_counter()
-    r = jax.tree_util.tree_map(np.asarray, qp.solve_qp(*map(jnp.asarray, probs)))
+    r = jax.tree_util.tree_map(np.asarray, qp.solve_qp(*map(jnp.asarray, probs), structure=structure))
     seconds = time.perf_counter() - t
     viol, gap, failed = [], [], []
     for i in range(batch):
@@ -61,7 +63,7 @@ def run_seed(seed, batch):
                                objective=float(r.objective[i]), clarabel_objective=float(f_ref),
                                clarabel_violation=v_ref))
     names, counts = np.unique(r.status, return_counts=True)
-    return dict(seed=seed, B=batch, seconds_with_compile=seconds,
+    return dict(seed=seed, B=batch, structure=structure, seconds_with_compile=seconds,
                 statuses={Status(int(k)).name: int(c) for k, c in zip(names, counts)},
                 iterations=dict(zip(("median", "p90", "p99", "max"),
                                     map(float, np.percentile(r.iterations, [50, 90, 99, 100])))),
@@ -72,14 +74,16 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--structure", nargs="+", default=["auto", "dense"], choices=("auto", "dense"),
+                    help="solve_qp's structure: the slacks eliminated (auto) or the dense Newton matrix")
     ap.add_argument("--out", default=None, help="JSON file to write")
     a = ap.parse_args()
     rows = []
-    for seed in a.seeds:
-        row = run_seed(seed, a.batch)
+    for structure, seed in itertools.product(a.structure, a.seeds):
+        row = run_seed(seed, a.batch, structure)
         rows.append(row)
         its = row["iterations"]
-        print(f"seed {seed}: {row['statuses']}  iterations median {its['median']:.0f} p99 {its['p99']:.0f} "
+        print(f"{structure} seed {seed}: {row['statuses']}  iterations median {its['median']:.0f} p99 {its['p99']:.0f} "
               f"max {its['max']:.0f}  SOLVED: max violation {row['max_violation']:.1e}, "
               f"max gap to Clarabel {row['max_gap']:.1e}", flush=True)
         for f in row["failed"]:

@@ -171,7 +171,8 @@ def _first_qp(problem, nearest):
         return qd, (J, e, rows.W, rows.w, rows.s_max)
 
     q, st, feet, surf = _batch(CALLS)
-    out = [jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None)))(q, st, feet, surf, stage) for stage in (0, 3)]
+    batched = jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None)))  # one compile for both stages
+    out = [batched(q, st, feet, surf, stage) for stage in (0, 3)]
     return jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a]), *out)  # LIFT, then PLACE
 
 

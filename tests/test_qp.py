@@ -78,11 +78,12 @@ def test_posture_qps_match_reference(family):
     assert sizes.min() <= 10 and sizes.max() >= 60 and len(np.unique(sizes)) >= 30
 
 
-def test_general_entry_point_on_posture_qps(family):
+@pytest.mark.parametrize("structure", ["auto", "dense"])  # the slacks eliminated (kkt.Separable), or not
+def test_general_entry_point_on_posture_qps(family, structure):
     p, refs, _ = family
     k = 200
     args = posture_general(take(p, slice(k)))
-    r = jax.tree_util.tree_map(np.asarray, qp.solve_qp(*map(jnp.asarray, args)))
+    r = jax.tree_util.tree_map(np.asarray, qp.solve_qp(*map(jnp.asarray, args), structure=structure))
     assert np.all(r.status == Status.SOLVED)
     n = p["J"].shape[-1]
     for i in range(k):

@@ -1,15 +1,16 @@
 """The generic path (``qp.solve_qp``) on degenerate QPs, against Clarabel (issue 38, item 1).
 
-Each hypothesis example is one batch of small problems (n = 8, m = 8, p = 2), one of each
-degenerate kind, drawn from a seed:
+Each hypothesis example draws two small problems (n = 8, m = 8, p = 2) of each degenerate
+kind from a seed, solved in one batch per structure (the kinds with slacks through the
+separable one, ``kkt.Separable``; the others through the dense one):
 
 - ``zero_margin``: rows tight at the unconstrained minimiser (active, multiplier 0);
 - ``pinned_slacks``: the posture shape in small, slacks on every row whose boxes are exactly
   the slack each row needs ([0, 0] where it needs none) and hard rows tight at 0;
 - ``parallel_rows``: rows nearly parallel (1e-7 apart), both sides near active;
 - ``rank_deficient``: two equality rows, the second a multiple of the first (consistent);
-- ``infeasible``: a row and its negation that exclude each other, and an equality outside
-  the box; these must end ``PRIMAL_INFEASIBLE``.
+- ``infeasible_*``: a row and its negation that exclude each other (with and without
+  slacks), and an equality outside the box; these must end ``PRIMAL_INFEASIBLE``.
 
 Solved problems must be SOLVED, violate nothing by more than 1e-8 and reach Clarabel's
 objective within 1e-7 · max(|f*|, 1e-3) + 1e-9, for every factorisation (``cholesky.METHODS``).
@@ -26,6 +27,7 @@ from hypothesis import strategies as st
 import vfi_jax  # noqa: F401  (float64)
 from vfi_jax import qp
 from vfi_jax.qp import Status, cholesky
+from vfi_jax.qp.api import separable_columns
 from vfi_jax.qp.problems import posture_general, random_posture_qps
 
 VIOL, GAP = 1e-8, 1e-7
@@ -104,8 +106,17 @@ def infeasible_equality(rng):
     return P, q, A, b, C, np.full(M, -np.inf), C @ x_f + 1.0, x_f - 1, x_f + 1
 
 
+def infeasible_slacks(rng):
+    """pinned_slacks with two hard rows that contradict: W2₀ v ≤ −½ and −W2₀ v ≤ −½."""
+    P, q, a, b, C, l, u, lb, ub = pinned_slacks(rng)
+    k = N // 2
+    C[k + 1] = -C[k]
+    u[k], u[k + 1] = -0.5, -0.5
+    return P, q, a, b, C, l, u, lb, ub
+
+
 SOLVABLE = (zero_margin, pinned_slacks, parallel_rows, rank_deficient)
-INFEASIBLE = (infeasible_rows, infeasible_equality)
+INFEASIBLE = (infeasible_rows, infeasible_equality, infeasible_slacks)
 
 
 def clarabel(P, q, A, b, C, l, u, lb, ub):
@@ -122,10 +133,22 @@ def violation(P, q, A, b, C, l, u, lb, ub, x):
                      np.max(np.maximum(x - ub, 0)), np.max(np.maximum(lb - x, 0))))
 
 
-def check_batch(problems, linalg):
-    """Solve the batch with ``linalg`` and check every problem against Clarabel."""
+def check_batch(problems, linalg, structure="auto"):
+    """Solve ``problems`` with ``linalg`` and ``structure`` and check each against Clarabel.
+    With "auto" the problems of one structure (``separable_columns``) are one batch, so the
+    kinds with slacks (pinned_slacks, infeasible_slacks, the posture family) go through the
+    separable structure and the others through the dense one."""
+    groups: dict = {}
+    for kind, pr in problems:
+        key = separable_columns(pr[0], pr[2], pr[4]) if structure == "auto" else None
+        groups.setdefault(key, []).append((kind, pr))
+    for group in groups.values():
+        check_solved(group, linalg, structure)
+
+
+def check_solved(problems, linalg, structure):
     args = [np.stack(a) for a in zip(*(pr for _, pr in problems))]
-    r = qp.solve_qp(*args, linalg=linalg)
+    r = qp.solve_qp(*args, linalg=linalg, structure=structure)
     status, x, obj = np.asarray(r.status), np.asarray(r.x), np.asarray(r.objective)
     for i, (kind, pr) in enumerate(problems):
         ref = clarabel(*pr)
@@ -150,14 +173,15 @@ def test_degenerate_qps_match_clarabel(linalg, seed):
     check_batch([(kind, kind(rng)) for kind in SOLVABLE + INFEASIBLE for _ in range(2)], linalg)
 
 
-def test_fixed_slack_boxes_of_the_posture_family():
+@pytest.mark.parametrize("structure", ["auto", "dense"])
+def test_fixed_slack_boxes_of_the_posture_family(structure):
     """The 13 problems of 3 × 1,024 (scripts/qp_robustness.py, seeds 0–2) that ended MAX_ITER
     through the dense path before rows with lo = hi were solved as equalities and the dense
     path's steps refined (docs/qp.md, "Why 13 of 3,072 failed"): all SOLVED, to Clarabel's
-    objective."""
+    objective, through the separable structure and the dense one."""
     picks = {0: [393, 413, 533, 815, 928, 984], 1: [30], 2: [26, 383, 425, 467, 701, 705]}
     problems = []
     for seed, index in picks.items():
         general = posture_general(random_posture_qps(np.random.default_rng(seed), 1024))
         problems += [(posture_general, tuple(a[i] for a in general)) for i in index]
-    check_batch(problems, "lapack")
+    check_batch(problems, "lapack", structure)

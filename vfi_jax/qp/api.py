@@ -2,8 +2,8 @@
 
 Both are pure, jit-compiled and vmappable, with optional leading batch axes (the method,
 its statuses and stopping test: ``vfi_jax.qp``). Each sanitises its input (bad input is
-reported by status, never raised), builds one problem's Newton structure (``kkt.Dense`` or
-``kkt.Posture``) and ``kkt.Problem``, runs the chosen backend (``vfi_jax.qp.backends``) on
+reported by status, never raised), builds one problem's Newton structure (``kkt.Dense``,
+``kkt.Separable`` or ``kkt.Posture``) and ``kkt.Problem``, runs the chosen backend (``vfi_jax.qp.backends``) on
 it, and vectorises that over the batch: split over the devices, in vmapped chunks.
 """
 
@@ -14,11 +14,12 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vfi_jax.devices import spread
 from vfi_jax.qp import backends, cholesky
 from vfi_jax.qp.backends import Backend
-from vfi_jax.qp.kkt import Dense, Posture, Problem, Status, all_finite
+from vfi_jax.qp.kkt import Dense, Posture, Problem, Separable, Status, all_finite
 from vfi_jax.qp.settings import IPMSettings
 
 __all__ = ["Backend", "PostureQPResult", "QPResult", "Status", "default_tolerance", "solve_posture_qp", "solve_qp"]
@@ -186,10 +187,40 @@ def _vectorise(fn, args, core_ndims, chunk, devices):
     return jax.tree_util.tree_map(lambda o: o.reshape(batch + o.shape[1:]), out)
 
 
-@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart", "devices", "refine"))
+@jax.jit
+def _patterns(P, A, C):
+    """The nonzero patterns over the batch: P (N, N), A's columns (N,), C (m, N), bool."""
+    lead = lambda a, k: tuple(range(a.ndim - k))  # noqa: E731
+    return (jnp.any(P != 0, axis=lead(P, 2)), jnp.any(A != 0, axis=lead(A, 1)), jnp.any(C != 0, axis=lead(C, 2)))
+
+
+Split = tuple[tuple[int, ...], tuple[int, ...]]
+
+
+def separable_columns(P, A, C) -> Split | None:
+    """The separable tail of a batch of problems (``kkt.Separable``): the columns j whose P
+    entries off the diagonal and A entries are zero, and whose C column has one nonzero, in
+    a row no other chosen column uses — in every problem of the batch. Returns (columns,
+    their rows), or None where there are none or the inputs are traced (inside a caller's
+    jit or vmap the pattern is unknown, and the dense structure is used). P (*B, N, N),
+    A (*B, p, N), C (*B, m, N)."""
+    if any(isinstance(a, jax.core.Tracer) for a in (P, A, C)):
+        return None
+    Pnz, Anz, Cnz = (np.asarray(a) for a in jax.device_get(_patterns(P, A, C)))
+    off = Pnz & ~np.eye(Pnz.shape[0], dtype=bool)
+    candidates = np.flatnonzero(~off.any(0) & ~off.any(1) & ~Anz & (Cnz.sum(0) == 1))
+    cols, rows = [], []
+    for j in candidates[: Pnz.shape[0] - 1]:  # at least one dense column stays
+        r = int(np.flatnonzero(Cnz[:, j])[0])
+        if r not in rows:
+            cols.append(int(j))
+            rows.append(r)
+    return (tuple(cols), tuple(rows)) if cols else None
+
+
 def solve_qp(
     P, q, A, b, C, l, u, lb, ub, x0=None, *, tol=None, max_iter=None, backend: Backend = "ipm",
-    chunk="auto", linalg="auto", compact=True, restart=False, devices="auto", refine=True,
+    chunk="auto", linalg="auto", compact=True, restart=False, devices="auto", refine=True, structure="auto",
 ) -> QPResult:
     """Solve min ½xᵀPx + qᵀx s.t. Ax = b, l ≤ Cx ≤ u, lb ≤ x ≤ ub (see module docstring).
 
@@ -224,10 +255,29 @@ def solve_qp(
       refine: one round of iterative refinement in every step (default; docs/qp.md, "Why 13
         of 3,072 failed": without it some converged problems spoil). False: the plain step,
         for callers that measured they need no more (the support polygons' LPs: 1.5× faster).
+      structure: "auto" (default): on concrete inputs, variables that enter one inequality
+        row each with a diagonal cost and no equality (slacks) are eliminated in every
+        Newton step (``separable_columns``, ``kkt.Separable``; docs/qp.md, "The generic
+        path"), so the factorisation is of the other variables only; traced inputs, or
+        "dense", factor the whole (N, N) matrix. The answer is the same to round-off.
 
     The batch axes *B of all arguments broadcast together. The dtype is that of the
-    inputs (float64 or float32). Returns a ``QPResult``.
+    inputs (float64 or float32). Returns a ``QPResult``. Compiled (``jax.jit``) for each
+    shape, option and structure; callable inside a caller's jit or vmap.
     """
+    if structure not in ("auto", "dense"):
+        raise ValueError(f"unknown structure {structure!r}; use 'auto' or 'dense'")
+    split = separable_columns(P, A, C) if structure == "auto" else None
+    return _solve_qp(P, q, A, b, C, l, u, lb, ub, x0, tol=tol, max_iter=max_iter, backend=backend, chunk=chunk,
+                     linalg=linalg, compact=compact, restart=restart, devices=devices, refine=refine, split=split)
+
+
+@jax.jit(static_argnames=("tol", "max_iter", "backend", "chunk", "linalg", "compact", "restart", "devices", "refine",
+                          "split"))
+def _solve_qp(P, q, A, b, C, l, u, lb, ub, x0, *, tol, max_iter, backend, chunk, linalg, compact, restart, devices,
+              refine, split: Split | None) -> QPResult:
+    """``solve_qp`` with its structure resolved: ``split`` = (columns, rows) of a separable
+    tail (``separable_columns``), or None for the dense structure."""
     dtype = jnp.result_type(P, q, A, b, C, l, u, lb, ub)
     cast = lambda a: jnp.asarray(a, dtype)  # noqa: E731
     P, q, A, b, C, l, u, lb, ub = map(cast, (P, q, A, b, C, l, u, lb, ub))
@@ -243,14 +293,26 @@ def solve_qp(
         if x0 is not None:
             ok = ok & all_finite(x0)
         infeasible = jnp.any(lo > hi)
-        n = q.shape[0]
-        eye = jnp.eye(n, dtype=dtype)
-        P_s, C_s = jnp.where(ok, P, eye), jnp.where(ok, C, 0)
-        kkt = Dense(P_s, C_s, linalg, settings.rel_reg)
-        x, y, zc, status, it, pres, dres, obj = _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, backend, settings,
-                                                            fixed=True)
-        m = l.shape[0]
-        return QPResult(x, status, it, pres, dres, obj, y, zc[:m], zc[m:])
+        n, m = q.shape[0], l.shape[0]
+        P_s, C_s = jnp.where(ok, P, jnp.eye(n, dtype=dtype)), jnp.where(ok, C, 0)
+        if split is None:
+            kkt = Dense(P_s, C_s, linalg, settings.rel_reg)
+            x, y, zc, status, it, pres, dres, obj = _solve_rows(kkt, q, A, b, lo, hi, x0, ok, infeasible, backend,
+                                                                settings, fixed=True)
+            return QPResult(x, status, it, pres, dres, obj, y, zc[:m], zc[m:])
+        # the separable columns last, their rows first (kkt.Separable's order), and back
+        cols, rows = map(np.array, split)
+        rest, other = np.setdiff1d(np.arange(n), cols), np.setdiff1d(np.arange(m), rows)
+        perm, rperm = np.concatenate([rest, cols]), np.concatenate([rows, other])
+        kkt = Separable(P_s[rest][:, rest], C_s[rperm][:, rest], jnp.diagonal(P_s)[cols], C_s[rows, cols], linalg,
+                        settings.rel_reg)
+        lo_p = jnp.concatenate([l[rperm], lb[perm]])
+        hi_p = jnp.concatenate([u[rperm], ub[perm]])
+        x0_p = None if x0 is None else x0[perm]
+        x, y, zc, status, it, pres, dres, obj = _solve_rows(kkt, q[perm], A[:, perm], b, lo_p, hi_p, x0_p, ok,
+                                                            infeasible, backend, settings, fixed=True)
+        inv, rinv = np.argsort(perm), np.argsort(rperm)
+        return QPResult(x[inv], status, it, pres, dres, obj, y, zc[:m][rinv], zc[m:][inv])
 
     with _full_precision():
         return _vectorise(one, (P, q, A, b, C, l, u, lb, ub, x0), (2, 1, 2, 1, 2, 1, 1, 1, 1, 1), chunk, devices)

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from vfi_jax import batching
-from vfi_jax.qp.kkt import Dense, Posture, Problem, Solution, Status, all_finite
+from vfi_jax.qp.kkt import Dense, Posture, Problem, Separable, Solution, Status, all_finite
 from vfi_jax.qp.settings import IPMSettings
 
 
@@ -138,7 +138,7 @@ def _add(state, step, alpha=None):
 class IPM:
     """One problem's interior-point method (module docstring); build it with ``create``.
 
-    kkt: a Newton-matrix structure (``kkt.Dense`` or ``kkt.Posture``) for one problem in R^N.
+    kkt: a Newton-matrix structure (``kkt.Dense``, ``kkt.Separable`` or ``kkt.Posture``) for one problem in R^N.
     q: (N,), A: (p, N), b: (p,), obj0: () as in ``kkt.Problem``.
     up, dn: (m + N,) bool, the finite upper and lower sides that are inequalities (not on a
       fixed row); hi0, lo0: (m + N,) the bounds, 0 where absent. n_act: () the number of
@@ -153,7 +153,7 @@ class IPM:
       the same factorisation.
     """
 
-    kkt: Dense | Posture
+    kkt: Dense | Separable | Posture
     q: jax.Array
     A: jax.Array
     b: jax.Array

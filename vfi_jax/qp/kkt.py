@@ -6,7 +6,7 @@ The rows form of one (unbatched) problem in x ∈ R^N ::
     min_x  ½ xᵀ P x + qᵀ x + obj0   s.t.  A x = b,  lo ≤ g(x) ≤ hi,  g(x) = [C x; x] ∈ R^(m+N)
 
 with ±inf in lo, hi marking absent sides. ``Problem`` holds its vectors, a structure
-(``Dense`` or ``Posture``) its matrices P and C: the products with P, C, Cᵀ and a
+(``Dense``, ``Separable`` or ``Posture``) its matrices P and C: the products with P, C, Cᵀ and a
 factorisation of the Newton matrix K = P + Cᵀ diag(d_c) C + diag(d_x) + δ I (K ⪰ δ I). A
 backend (``vfi_jax.qp.backends``) takes (structure, ``Problem``, ``IPMSettings``) and returns
 a ``Solution``, whose ``status`` is a ``Status``.
@@ -131,6 +131,85 @@ class Dense:
         def solve(r, w):
             dx = solve_k(r - self.C.T @ w)
             return dx, self.C @ dx
+
+        return solve
+
+
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["P", "C", "p", "c"],
+                   meta_fields=["method", "rel_reg"])
+@dataclasses.dataclass(frozen=True)
+class Separable:
+    """A dense problem with a separable tail: x = (x₁ (n), x₂ (k)) where each x₂ⱼ has a
+    diagonal cost pⱼ, no equality and enters one row, row j, with coefficient cⱼ (a slack,
+    in the usual case). P_full = blockdiag(P, diag(p)); C_full = [C, [diag(c); 0]] (m × (n + k),
+    k ≤ m). ``solve_qp`` finds this structure on concrete inputs (``api.separable_columns``)
+    and orders the variables and rows so.
+
+    The x₂ block of K is diagonal, σ = s·(p + c²·d_c[:k] + d_x₂ + reg) with s = 1 + rel_reg +
+    shift, so it is eliminated (Schur complement) and the factorisation is n × n:
+    K_red = P + Cᵀ diag(ω) C + Ap₁ᵀAp₁ + diag(d_x₁ + reg) + (s − 1)·diag(K₁₁),
+    ω = d_c·(σ − c²·d_c)/σ on the first k rows (without cancellation), d_c on the rest. It is
+    the Newton system of ``Dense`` on the same problem, to round-off.
+
+    P: (n, n); C: (m, n); p: (k,) ≥ 0; c: (k,).
+    """
+
+    P: jax.Array
+    C: jax.Array
+    p: jax.Array
+    c: jax.Array
+    method: cholesky.Method = "lapack"
+    rel_reg: float = IPMSettings.rel_reg
+
+    @property
+    def n(self):
+        """The dense variables n (N = n + k)."""
+        return self.P.shape[-1]
+
+    def _pad(self, v):
+        """(k,) → (m,): v on the first k rows, 0 below."""
+        return jnp.concatenate([v, jnp.zeros((self.C.shape[0] - v.shape[0],), v.dtype)])
+
+    def Px(self, x):
+        """P x: (n + k,) → (n + k,)."""
+        return jnp.concatenate([self.P @ x[: self.n], self.p * x[self.n :]])
+
+    def Cx(self, x):
+        """C x: (n + k,) → (m,)."""
+        return self.C @ x[: self.n] + self._pad(self.c * x[self.n :])
+
+    def CTz(self, z):
+        """Cᵀ z: (m,) → (n + k,)."""
+        return jnp.concatenate([self.C.T @ z, self.c * z[: self.c.shape[0]]])
+
+    def dense(self):
+        """(P (N, N), C (m, N)) as matrices (for the ``"jaxopt_osqp"`` backend)."""
+        n, k, m = self.n, self.c.shape[0], self.C.shape[0]
+        P = jnp.zeros((n + k, n + k), self.P.dtype).at[:n, :n].set(self.P).at[n:, n:].set(jnp.diag(self.p))
+        C2 = jnp.zeros((m, k), self.C.dtype).at[:k].set(jnp.diag(self.c))
+        return P, jnp.concatenate([self.C, C2], axis=1)
+
+    def factor(self, d_c, d_x, reg, Ap, shift=0.0):
+        """As ``Dense.factor``; Ap (p, n + k) must vanish on the x₂ columns."""
+        n, k = self.n, self.c.shape[0]
+        C, c, Ap = self.C, self.c, Ap[:, :n]
+        s = 1 + self.rel_reg + shift
+        d1, d2 = d_x[:n] + reg, d_x[n:] + reg
+        dk = d_c[:k]
+        sigma = s * (self.p + c * c * dk + d2)
+        omega = d_c.at[:k].set(dk * (s * (self.p + d2) + (s - 1) * c * c * dk) / sigma)
+        diag11 = jnp.diag(self.P) + (C * C).T @ d_c + jnp.sum(Ap * Ap, axis=0) + d1
+        K = self.P + (C.T * omega) @ C + Ap.T @ Ap + jnp.diag(d1 + (s - 1) * diag11)
+        solve_k = cholesky.factor(K, self.method)
+        couple = dk * c / sigma  # K₁₂ σ⁻¹ is Cᵀ[:k] diag(couple)
+
+        def solve(r, w):
+            r1 = r[:n] - C.T @ w
+            r2 = r[n:] - c * w[:k]
+            dx1 = solve_k(r1 - C[:k].T @ (couple * r2))
+            Cdx1 = C @ dx1
+            dx2 = r2 / sigma - couple * Cdx1[:k]
+            return jnp.concatenate([dx1, dx2]), Cdx1 + self._pad(c * dx2)
 
         return solve
 

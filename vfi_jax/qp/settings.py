@@ -41,7 +41,8 @@ class IPMSettings:
       step_fraction: fraction of the step to the boundary of t, z > 0.
       theta_cold, theta_warm: the start's slacks are at least θ and its multipliers θ²/t;
         cold start (x minimises the regularised problem) and warm start from x0.
-      rel_reg: relative diagonal regularisation of the dense Newton matrix (``kkt.Dense``).
+      rel_reg: relative diagonal regularisation of the dense Newton matrix (``kkt.Dense``,
+        ``kkt.Separable``).
       reg_exponent: primal regularisation of the Newton matrix, reg = ε^reg_exponent.
       delta_exponent: equality regularisation, δ = ε^delta_exponent (1e-10 in float64).
       first_shift_eps: the first dynamic shift after a non-finite step, first_shift_eps·ε.

@@ -5,7 +5,8 @@ A backend is a module with one entry ::
 
     solve(kkt, problem: kkt.Problem, settings: IPMSettings) -> kkt.Solution
 
-for one (unbatched) problem: a Newton-matrix structure (``kkt.Dense`` or ``kkt.Posture``),
+for one (unbatched) problem: a Newton-matrix structure (``kkt.Dense``, ``kkt.Separable`` or
+``kkt.Posture``),
 the rows form's vectors and the resolved settings; it is traced under the API's vmap. A
 backend with limits (structure, restart) raises a ValueError for a problem outside them
 when it is traced. Modules are imported when a backend is first asked for (``get``), so the
