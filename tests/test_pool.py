@@ -153,10 +153,15 @@ def test_padding_gives_scenarios_of_one_parameter_set_one_shape():
     scs = [load_scenario(n) for n in names]
     padded = scm.pad_to_common(scs)
     assert [p.name for p in padded] == names
-    # flat and chimney share posture parameters; stepping_stones and gap_crossing keep a larger balance margin
-    assert scm.shape(padded[0]) == scm.shape(padded[1]) == scm.shape(scs[1])
-    assert scm.shape(padded[2]) == scm.shape(padded[3]) == scm.Shape(12, 5, 8, 4, 2, 2)
-    assert pool._compile_key(padded[0]) == pool._compile_key(padded[1]) != pool._compile_key(padded[2])
+    # stepping_stones and gap_crossing keep a larger balance margin, which a Problem carries as data:
+    # all four compile to one posture call
+    shapes = [scm.shape(sc) for sc in scs]
+    common = shapes[0].join(shapes[1]).join(shapes[2]).join(shapes[3])
+    assert all(scm.shape(sc) == common for sc in padded)
+    assert len({pool._compile_key(sc) for sc in padded}) == 1 < len({pool._compile_key(sc) for sc in scs})
+    assert [float(sc.problem.balance_margin) for sc in padded] == [0.005, 0.005, 0.02, 0.02]
+    other = scm.pad_to_common([scs[0], scm.with_params(scs[2], collision_rows=32)])  # a compiled parameter differs
+    assert scm.shape(other[0]) == shapes[0] and pool._compile_key(other[0]) != pool._compile_key(other[1])
     flat, big = padded[0], scs[1]
     np.testing.assert_array_equal(np.asarray(flat.env.obstacle_mask).sum(), np.asarray(scs[0].env.obstacle_mask).sum())
     assert np.asarray(flat.guide.n_feet_waypoints).tolist() == np.asarray(scs[0].guide.n_feet_waypoints).tolist()
@@ -174,9 +179,10 @@ def test_scenarios_padded_alike_are_stacked_and_each_row_gets_its_own_problem():
     assert pool._stacks(scs) == {}  # unpadded: no two share a compile key
     padded = scm.pad_to_common(scs)
     stacks = pool._stacks(padded + [planner.settle(padded[0], 2, {})])  # another horizon: the same problem
-    (stack,) = stacks.values()  # flat and dead_end; stepping_stones alone in its parameter set
-    assert list(stack.index.values()) == [0, 1] and set(stack.index) == {id(padded[0].problem), id(padded[1].problem)}
-    for sc in padded[:2]:
+    (stack,) = stacks.values()  # all three: stepping_stones' larger balance margin is data
+    assert list(stack.index.values()) == [0, 1, 2] and set(stack.index) == {id(sc.problem) for sc in padded}
+    np.testing.assert_array_equal(np.asarray(stack.problems.balance_margin), [0.005, 0.005, 0.02])
+    for sc in padded:
         i = stack.index[id(sc.problem)]
         row = jax.tree.map(lambda x, i=i: x[i], stack.problems)
         assert jax.tree.structure(row) == jax.tree.structure(sc.problem)

@@ -184,7 +184,7 @@ def test_the_nearest_collision_rows_give_the_qp_of_all_rows():
     rows in the QP"; whole calls: the slow test below.)"""
     import dataclasses
 
-    every = dataclasses.replace(PROBLEM, params=dataclasses.replace(PARAMS, collision_rows=0))
+    every = dataclasses.replace(PROBLEM, params=dataclasses.replace(PROBLEM.params, collision_rows=0))
     few, (_, _, W_few, _, _) = _first_qp(PROBLEM, True)
     opt, (J, e, W, w, s_max) = _first_qp(every, False)
     assert W.shape[1] - W_few.shape[1] == 100 - PARAMS.collision_rows  # on: 50 points × 2 faces
@@ -208,7 +208,7 @@ def test_the_nearest_collision_rows_give_the_calls_of_all_rows(results):
     QP solves, at the same posture to the QPs' tolerance."""
     import dataclasses
 
-    every = dataclasses.replace(PROBLEM, params=dataclasses.replace(PARAMS, collision_rows=0))
+    every = dataclasses.replace(PROBLEM, params=dataclasses.replace(PROBLEM.params, collision_rows=0))
     full = pm.expand(every, *_batch(CALLS))
     for name in ("status", "length", "stage", "qp_solves", "backoffs", "stage_steps"):
         np.testing.assert_array_equal(np.asarray(getattr(full, name)), np.asarray(getattr(results, name)),
@@ -222,8 +222,8 @@ def test_shifting_stage_moves_the_torso_to_its_place_on_the_guide():
     every sample keeps the constraints (same shapes: the compiled expand is reused)."""
     ahead = jnp.array([0.04, 0.0, 0.0])
     g = PROBLEM.guide
-    problem = pm.Problem(ROBOT, PROBLEM.env, type(g)(g.feet, g.torso + ahead, g.orientation, g.n_feet_waypoints,
-                                                     g.n_torso_waypoints, g.n_waypoints), PARAMS)
+    problem = pm.make_problem(ROBOT, PROBLEM.env, type(g)(g.feet, g.torso + ahead, g.orientation, g.n_feet_waypoints,
+                                                          g.n_torso_waypoints, g.n_waypoints), PARAMS)
     res = _take(pm.expand(problem, *_batch([(4, FLOOR, STANCE)] * len(CALLS))), 0)
     assert pm.PostureStatus(int(res.status)) == pm.PostureStatus.SUCCESS, pm.PostureStatus(int(res.status))
     assert int(res.stage_steps[pm.SHIFT]) > 0
@@ -283,7 +283,7 @@ def test_friction_margin_shrinks_the_support_polygons_only_where_friction_holds_
     prepare_jit = jax.jit(prepare)
     polys = {}
     for kappa in (1.0, 0.3):
-        problem = pm.Problem(ROBOT, PROBLEM.env, PROBLEM.guide, dataclasses.replace(PARAMS, friction_margin=kappa))
+        problem = pm.make_problem(ROBOT, PROBLEM.env, PROBLEM.guide, dataclasses.replace(PARAMS, friction_margin=kappa))
         for name, stance in (("wall", wall_stance), ("flat", STANCE)):
             polys[kappa, name] = prepare_jit(problem, stance, jnp.asarray(3), jnp.asarray(FLOOR)).without_foi
     for name in ("wall", "flat"):

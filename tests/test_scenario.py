@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from vfi_jax import config as cfg
+from vfi_jax import posture as pm
 from vfi_jax import scenario as scm
 from vfi_jax.config import scenario as scfg
 from vfi_jax.environment import boundary_planes
@@ -189,8 +190,11 @@ def test_a_scenario_posture_section_overrides_its_planner_file(tmp_path):
 def test_with_params_changes_the_problem_the_posture_generator_gets():
     sc = scfg.load_scenario("flat_ground")
     other = scm.with_params(sc, qp_backend="pallas", balance_margin=0.02)
-    assert other.params.qp_backend == "pallas" and other.problem.params == other.params
+    assert other.params.qp_backend == "pallas" and other.problem.params == pm.compiled_params(other.params)
     assert other.params.balance_margin == 0.02 and other.problem.env is sc.problem.env
+    # the margin is data (Problem.balance_margin), so the two compile alike
+    assert float(other.problem.balance_margin) == 0.02 and other.problem.params.balance_margin is None
+    assert scm.with_params(sc, balance_margin=0.02).problem.params == sc.problem.params
     assert sc.params.qp_backend == "ipm" and sc.problem.params.qp_backend == "ipm"  # the original is untouched
 
 

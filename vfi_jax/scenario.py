@@ -160,7 +160,7 @@ def foot_on_nearest_surface(p, surfaces, radius, inset=None):
 
 def with_problem(sc: Scenario) -> Scenario:
     """``sc`` with its ``problem`` (robot, environment, guide, parameters) built from its fields."""
-    return dataclasses.replace(sc, problem=pm.Problem(sc.robot, sc.env, sc.guide, sc.params))
+    return dataclasses.replace(sc, problem=pm.make_problem(sc.robot, sc.env, sc.guide, sc.params))
 
 
 def start_configuration(sc: Scenario, seed: int | None) -> np.ndarray:
@@ -264,14 +264,15 @@ def pad_to(sc: Scenario, size: Shape) -> Scenario:
 
 
 def pad_to_common(scenarios) -> list[Scenario]:
-    """``scenarios`` padded (:func:`pad_to`) so that those with equal posture parameters
-    (compiled into the posture call) and equal robots share one shape, each group its
-    largest; the order is kept."""
+    """``scenarios`` padded (:func:`pad_to`) so that those with equal compiled posture
+    parameters (``posture.compiled_params``: all but the balance margin, which a Problem
+    carries as data) and equal robots share one shape, each group its largest; the order
+    is kept."""
     groups: dict = {}
+    key = lambda sc: (pm.compiled_params(sc.params), _robot_key(sc.robot))  # noqa: E731
     for sc in scenarios:
-        key = (sc.params, _robot_key(sc.robot))
-        groups[key] = shape(sc) if key not in groups else groups[key].join(shape(sc))
-    return [pad_to(sc, groups[(sc.params, _robot_key(sc.robot))]) for sc in scenarios]
+        groups[key(sc)] = shape(sc) if key(sc) not in groups else groups[key(sc)].join(shape(sc))
+    return [pad_to(sc, groups[key(sc)]) for sc in scenarios]
 
 
 def _robot_key(robot: Robot):

@@ -49,4 +49,4 @@ def wall_scene(robot: Robot, params: pm.PostureParams | None = None):
         in_contact=jnp.ones(6, bool),
         surface=jnp.zeros(6, jnp.int32),
     )
-    return pm.Problem(robot, env, guide, params or pm.PostureParams()), q0, stance
+    return pm.make_problem(robot, env, guide, params), q0, stance

@@ -204,7 +204,7 @@ def _constraints(problem: pm.Problem, x, data: NlpData, patch_margin, lift_heigh
     eq = jnp.concatenate([jnp.sum(r**2, keepdims=True) - 1.0, (kin.feet - data.targets).ravel(), d_F[None]])
 
     b = p.b_d  # every inequality keeps the VFI generator's buffer: its witnesses pass that generator's check
-    balance = -(plane_distance(kin.com[None], data.polygon) + p.balance_margin + b)  # (M,) eq. (10)
+    balance = -(plane_distance(kin.com[None], data.polygon) + problem.balance_margin + b)  # (M,) eq. (10)
     pts, rad, dsafe = _collision_points(robot, kin, p)
     collision = (plane_distance(pts[:, None, :], env.obstacles[None]) - rad[:, None] - dsafe[:, None] - b).ravel()
     ia, ib = np.triu_indices(robot.n_legs, 1)

@@ -8,7 +8,7 @@ trajectory; ``expand`` is its batched form (one call per row, split over the dev
 
 The package, by concern (each module's docstring has the details):
 
-- ``types``: ``PostureParams``, ``Problem``, ``Stance``, ``PostureResult``, ``PostureStatus``
+- ``types``: ``PostureParams``, ``Problem`` (``make_problem``), ``Stance``, ``PostureResult``, ``PostureStatus``
   and the stage indices ``LIFT, SHIFT, TRANSITION, PLACE``;
 - ``call``: the data of one call fixed during it (support polygons, π_con, torso target);
 - ``rows``: the constraint rows (8)–(17) in named groups (``ROW_GROUPS``,
@@ -40,6 +40,8 @@ from vfi_jax.posture.types import (
     PostureStatus,
     Problem,
     Stance,
+    compiled_params,
+    make_problem,
 )
 
 __all__ = [
@@ -53,6 +55,7 @@ __all__ = [
     "PostureStatus",
     "Problem",
     "Stance",
+    "compiled_params",
     "configuration_limits",
     "constraint_margins",
     "expand",
@@ -60,5 +63,6 @@ __all__ = [
     "expand_mixed_jit",
     "generate_posture",
     "generate_posture_jit",
+    "make_problem",
     "stack_problems",
 ]

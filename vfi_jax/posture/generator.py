@@ -35,7 +35,17 @@ from vfi_jax.guide import foot_potential
 from vfi_jax.posture.call import Call, feet_onehot, prepare
 from vfi_jax.posture.rows import configuration_limits, is_valid, stage_rows
 from vfi_jax.posture.stages import advance, foi_in_contact, stage_potential, task
-from vfi_jax.posture.types import LIFT, PLACE, SHIFT, TRANSITION, PostureResult, PostureStatus, Problem, Stance
+from vfi_jax.posture.types import (
+    DATA_PARAMS,
+    LIFT,
+    PLACE,
+    SHIFT,
+    TRANSITION,
+    PostureResult,
+    PostureStatus,
+    Problem,
+    Stance,
+)
 from vfi_jax.qp import Status as QPStatus
 from vfi_jax.qp import default_tolerance, solve_posture_qp
 from vfi_jax.robot import integrate_configuration, kinematics_and_jacobians
@@ -203,6 +213,9 @@ def generate_posture(problem: Problem, q0, stance: Stance, foot, surface) -> Pos
     Returns a :class:`PostureResult`. Pure; jit it, and vmap it through ``expand``.
     """
     p = problem.params
+    if any(getattr(p, name) is not None for name in DATA_PARAMS):
+        raise ValueError(f"a Problem's params carry {', '.join(DATA_PARAMS)} as None (their values are the Problem's "
+                         "own fields): build it with make_problem, or replace its params from problem.params")
     q0 = jnp.asarray(q0)
     foot, surface = jnp.asarray(foot), jnp.asarray(surface)
     call = prepare(problem, stance, foot, surface)

@@ -160,7 +160,8 @@ def _row_blocks(problem: Problem, call: Call, q, kin, jac, stage, inside=None, n
 
     # (10): Π_balance = Π_without in every stage (§4.2); while lifting the FOI still
     # carries load, so the check uses Π_with (extra check below) instead of these rows.
-    bal = C.balance(kin.com, jac.com, call.without_foi.planes, call.without_foi.mask, p.balance_margin, eta, b)
+    bal = C.balance(kin.com, jac.com, call.without_foi.planes, call.without_foi.mask, problem.balance_margin,
+                    eta, b)
     rows.append(bal)
 
     in_contact = call.stance.in_contact & ~(foi & moving)
@@ -196,7 +197,6 @@ def stage_rows(problem: Problem, call: Call, q, kin, jac, stage, inside=None, ne
     the FOI is inside Π_bound). ``inside`` overrides the latter (the validity check of a
     step keeps the boundary rows of the configuration the step started from). By default
     the QP's rows: of (8) only the ``collision_rows`` nearest; ``nearest=False``: all."""
-    p = problem.params
     rows, inside = _row_blocks(problem, call, q, kin, jac, stage, inside, nearest)
     lifting = jnp.asarray(stage) == LIFT
     bal = rows[2]
@@ -204,7 +204,7 @@ def stage_rows(problem: Problem, call: Call, q, kin, jac, stage, inside=None, ne
     check = jnp.ones(sum(r_.W.shape[0] for r_ in rows), bool)
     start = sum(r_.W.shape[0] for r_ in rows[:2])
     check = check.at[start:start + n_bal].set(jnp.broadcast_to(~lifting, (n_bal,)))
-    extra = jnp.where(lifting, com_margin(call.with_foi, kin.com) + p.balance_margin, -jnp.inf)
+    extra = jnp.where(lifting, com_margin(call.with_foi, kin.com) + problem.balance_margin, -jnp.inf)
     return C.stack(rows), check, extra, inside
 
 

@@ -94,7 +94,7 @@ def task(problem: Problem, call: Call, q, kin, jac, stage, inside, eta_o):
 
 
 def _lift_done(problem, call, kin):
-    return com_margin(call.without_foi, kin.com) + problem.params.balance_margin <= -problem.params.b_d
+    return com_margin(call.without_foi, kin.com) + problem.balance_margin <= -problem.params.b_d
 
 
 def _transition_done(problem, call, kin):

@@ -1,17 +1,20 @@
 """The posture generator's values: parameters, the problem, stances, results and statuses.
 
-``PostureParams`` (static, hashable: part of the compiled function's key) are read from
-``configs/planner/*.yaml`` by ``vfi_jax.config.planner``; ``Problem``, ``Stance`` and
+``PostureParams`` (static, hashable: part of the compiled function's key, but for the
+``DATA_PARAMS`` a ``Problem`` carries as data) are read from ``configs/planner/*.yaml`` by
+``vfi_jax.config.planner``; ``Problem`` (built by ``make_problem``), ``Stance`` and
 ``PostureResult`` are pytrees (leading batch axes under ``expand``). Stage indices:
 ``LIFT, SHIFT, TRANSITION, PLACE = 0, 1, 2, 3`` (``PostureResult.stage``, ``stage_steps``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from dataclasses import dataclass, field
 
 import jax
+import jax.numpy as jnp
 
 from vfi_jax.environment import Environment
 from vfi_jax.guide import GuidePath
@@ -47,7 +50,8 @@ class PostureParams:
     d_safe: float = 5e-3  # clearance of robot bodies from obstacle faces (m)
     r_sphere: float = 4e-3  # R_sphere, no-sliding radius (m); feet may sink this far
     foot_clearance: float = 0.01  # extra clearance between feet in (9) (m)
-    balance_margin: float = 5e-3  # CoM kept this far inside the support polygon (m)
+    # CoM kept this far inside the support polygon (m); data in a Problem (Problem.balance_margin; None here)
+    balance_margin: float | None = 5e-3
     # κ: support polygons use κ μ, so a stance never needs more than κ of the friction (ours)
     friction_margin: float = 1.0
     tilt_max: float = 0.35  # maximum torso tilt from the guide's orientation (rad)
@@ -107,12 +111,36 @@ class PostureParams:
 @dataclass(frozen=True)
 class Problem:
     """Everything a posture-generator call needs besides the node: robot, environment,
-    guide path and parameters (static)."""
+    guide path and parameters. Build it with :func:`make_problem`.
+
+    balance_margin: () the CoM's distance inside the support polygon (m;
+        ``PostureParams.balance_margin``), as data rather than a constant of the compiled call,
+        so that scenarios that differ only in it share one compiled call and one batch
+        (``vfi_jax.pool``; docs/pool.md).
+    params: the static parameters, whose ``DATA_PARAMS`` fields are None (their values are
+        the data fields above).
+    """
 
     robot: Robot
     env: Environment
     guide: GuidePath
-    params: PostureParams = field(metadata=dict(static=True), default=PostureParams())
+    balance_margin: jax.Array
+    params: PostureParams = field(metadata=dict(static=True))
+
+
+DATA_PARAMS = ("balance_margin",)  # PostureParams fields a Problem carries as data
+
+
+def compiled_params(params: PostureParams) -> PostureParams:
+    """``params`` as a Problem holds them: the ``DATA_PARAMS`` fields None, so parameters
+    that differ only there compile to one call."""
+    return dataclasses.replace(params, balance_margin=None)
+
+
+def make_problem(robot: Robot, env: Environment, guide: GuidePath, params: PostureParams | None = None) -> Problem:
+    """The Problem of (robot, env, guide) under ``params`` (default ``PostureParams()``)."""
+    params = params or PostureParams()
+    return Problem(robot, env, guide, jnp.asarray(params.balance_margin, jnp.float64), compiled_params(params))
 
 
 @jax.tree_util.register_dataclass
