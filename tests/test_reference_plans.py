@@ -4,7 +4,9 @@ The references are flat_ground and stepping_stones, seed 0, horizon 1 (``tests/d
 planned by commit 00ace1c before the layout redesign of issue 34, and planned again after 7900cdc: the
 support polygons' LPs go through ``qp.solve_qp``, which since then solves rows with lo = hi as
 equalities, and that moved the plans by round-off (≤ 3.6e-7 in q) with the same steps, stances,
-statuses and counts. A change that is
+statuses and counts; and again at b2b9c74, whose balance margin is data of the compiled call
+rather than a constant (round-off again: ≤ 4e-7 in q, the same steps, stances, statuses and
+counts). A change that is
 meant to preserve behaviour must leave them alone: the same executed steps, moves, feet and
 surfaces of interest, stances and statuses, and every position within 1e-9 (m; quaternion
 components, rad). A change that is meant to alter plans regenerates them and says so.
