@@ -41,7 +41,8 @@ def flat(tmp_path_factory, worker_id):
     worker to ask plans and saves it in the run's shared temporary folder; the others load
     it (a lossless round trip, test_saved_plan_round_trips) instead of planning it again.
     ``VFI_JAX_TEST_SHARED=DIR`` puts it in DIR instead, so that several pytest runs of one
-    tree share it (.ci/run's two tiers; never across trees: the plan is the code's output)."""
+    tree share it (.ci/run's two tiers, and its main job's `vfi-jax plan`, the same plan,
+    which it copies there; never across trees: the plan is the code's output)."""
     from filelock import FileLock
 
     from vfi_jax.config.scenario import load_scenario

@@ -75,7 +75,8 @@ def test_capsule_rows_against_mujoco_in_chimney_walking(rng):
     points as the whole tibia)."""
     from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 
-    sc = scm.with_params(scfg.load_scenario("chimney_walking"), collision="capsules")
+    # self-collision as the starts' test below has it (it does not enter (8)): one compile for both
+    sc = scm.with_params(scfg.load_scenario("chimney_walking"), collision="capsules", self_collision="capsules")
     assert bool(np.all(np.asarray(sc.env.face_of_box)[np.asarray(sc.env.obstacle_mask)]))
     model = mujoco.MjModel.from_xml_string(scene_to_mjcf(sc, load_sim_config()))
     for leg in sc.robot.leg_names:  # the rows' tibias end where they leave the foot sphere

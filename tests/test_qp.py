@@ -78,12 +78,13 @@ def test_posture_qps_match_reference(family):
     assert sizes.min() <= 10 and sizes.max() >= 60 and len(np.unique(sizes)) >= 30
 
 
-@pytest.mark.parametrize("structure", ["auto", "dense"])  # the slacks eliminated (kkt.Separable), or not
-def test_general_entry_point_on_posture_qps(family, structure):
+def test_general_entry_point_on_posture_qps(family):
+    """Through the separable structure (the slacks eliminated; the dense one on these problems:
+    tests/test_qp_separable.py and test_qp_degenerate.py)."""
     p, refs, _ = family
     k = 200
     args = posture_general(take(p, slice(k)))
-    r = jax.tree_util.tree_map(np.asarray, qp.solve_qp(*map(jnp.asarray, args), structure=structure))
+    r = jax.tree_util.tree_map(np.asarray, qp.solve_qp(*map(jnp.asarray, args)))
     assert np.all(r.status == Status.SOLVED)
     n = p["J"].shape[-1]
     for i in range(k):

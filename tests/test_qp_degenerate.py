@@ -1,8 +1,9 @@
 """The generic path (``qp.solve_qp``) on degenerate QPs, against Clarabel (issue 38, item 1).
 
 Each hypothesis example draws two small problems (n = 8, m = 8, p = 2) of each degenerate
-kind from a seed, solved in one batch per structure (the kinds with slacks through the
-separable one, ``kkt.Separable``; the others through the dense one):
+kind from a seed, solved with LAPACK's factorisation in one batch per structure (the kinds
+with slacks through the separable one, ``kkt.Separable``; the others through the dense one)
+and with the other factorisations in one dense batch:
 
 - ``zero_margin``: rows tight at the unconstrained minimiser (active, multiplier 0);
 - ``pinned_slacks``: the posture shape in small, slacks on every row whose boxes are exactly
@@ -137,7 +138,7 @@ def check_batch(problems, linalg, structure="auto"):
     """Solve ``problems`` with ``linalg`` and ``structure`` and check each against Clarabel.
     With "auto" the problems of one structure (``separable_columns``) are one batch, so the
     kinds with slacks (pinned_slacks, infeasible_slacks, the posture family) go through the
-    separable structure and the others through the dense one."""
+    separable structure and the others through the dense one; with "dense" all are one batch."""
     groups: dict = {}
     for kind, pr in problems:
         key = separable_columns(pr[0], pr[2], pr[4]) if structure == "auto" else None
@@ -169,8 +170,11 @@ def check_solved(problems, linalg, structure):
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1))
 def test_degenerate_qps_match_clarabel(linalg, seed):
+    """With LAPACK's factorisation each structure gets its batch; the others factor the
+    dense structure only (the separable one factors an n × n matrix by the same code)."""
     rng = np.random.default_rng(seed)
-    check_batch([(kind, kind(rng)) for kind in SOLVABLE + INFEASIBLE for _ in range(2)], linalg)
+    check_batch([(kind, kind(rng)) for kind in SOLVABLE + INFEASIBLE for _ in range(2)], linalg,
+                "auto" if linalg == "lapack" else "dense")
 
 
 @pytest.mark.parametrize("structure", ["auto", "dense"])
