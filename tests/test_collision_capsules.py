@@ -109,7 +109,7 @@ def test_capsule_rows_against_mujoco_in_chimney_walking(rng):
     assert checked >= 10
 
 
-@pytest.mark.parametrize("name", ["chimney_walking", "gap_crossing"])
+@pytest.mark.parametrize("name", ["chimney_walking", pytest.param("gap_crossing", marks=pytest.mark.slow)])
 def test_the_starts_are_valid_under_the_exact_models(name):
     """With both exact models every constraint group holds at the mean start: the feet
     stand on their boxes with the tibias cut back at the foot spheres (a whole tibia capsule

@@ -59,7 +59,7 @@ def test_spread_is_the_plain_call_for_one_device_a_single_lane_or_inside_a_split
     np.testing.assert_array_equal(np.asarray(nested(x)), np.asarray(fn(x)))
 
 
-@pytest.mark.integration  # ~37 s; test_stack splits a batch too
+@pytest.mark.slow  # ~37 s; test_stack splits a batch too (slow tier: CI's 20 minutes)
 def test_a_qp_batch_split_over_devices_solves_lane_by_lane_as_on_one():
     """37 posture QPs (odd: one padding lane), chunks of 16 on each device: the same
     statuses and iteration counts as on one device, and the same optimum to the solver's

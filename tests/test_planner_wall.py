@@ -15,7 +15,7 @@ from vfi_jax.planner import plan
 from vfi_jax.search import PlanStatus
 
 
-@pytest.mark.integration  # 15-18 s of planning each
+@pytest.mark.slow  # 15-18 s of planning each (slow tier: CI's 20 minutes)
 def test_balance_term_is_the_weighted_distance_of_the_com_outside_the_other_feets_support():
     """Φ's balance term against an LP oracle that shares no code with vfi_jax.support
     (``sim.validate.balance_margin``: signed L1 distance, 16-edge pyramids): zero with the
@@ -66,7 +66,7 @@ def wall():
     return sc, plan(sc, seed=3, max_steps=16)
 
 
-@pytest.mark.integration  # a second scenario's compile and plan, ~110 s
+@pytest.mark.slow  # a second scenario's compile and plan, ~110 s (slow tier: CI's 20 minutes)
 def test_wall_walking_small_reaches_the_goal_on_the_wall(wall):  # ~2.5 min: 70 s compile + 70 s plan
     sc, p = wall
     assert p.status == PlanStatus.REACHED_GOAL, p.meta["status"]

@@ -176,6 +176,7 @@ def _first_qp(problem, nearest):
     return jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a]), *out)  # LIFT, then PLACE
 
 
+@pytest.mark.slow  # ~35 s alone, 70 s beside another worker (two compiles of the first QP); CI's budget
 def test_the_nearest_collision_rows_give_the_qp_of_all_rows():
     """QP (6) keeps the rows (8) of the ``collision_rows`` nearest (point, face) pairs (64 of
     the wall scene's 100) and the validity check all of them; the rows it drops are far from

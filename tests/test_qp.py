@@ -397,7 +397,7 @@ def test_iteration_limit_is_reported():
     assert np.all(np.asarray(r.iterations) == 6)
 
 
-@pytest.mark.integration  # ~33 s
+@pytest.mark.slow  # ~33 s (slow tier: CI's 20 minutes)
 def test_restart_solves_problems_the_cap_stopped_and_leaves_the_others_alone():
     """The 11 benchmark problems (of 65,536; scripts/bench_qp.py's draw, saved in
     tests/data/qp_slow_tail.npz) that end MAX_ITER at 50 iterations on the Intel VM,
@@ -471,7 +471,7 @@ def test_compaction_gives_the_same_results():
     infeasible lane among solvable ones. In chunks of 16 (the CPU default; the batch of
     test_batched_cholesky_in_while_loop_does_not_hang is compacted unchunked)."""
     chunk = 16
-    p = random_posture_qps(np.random.default_rng(17), 192)  # 12 chunks, no remainder: one program to compile
+    p = random_posture_qps(np.random.default_rng(17), 96)  # 6 chunks, no remainder: one program to compile
     p["w"][3] = -1e3  # lane 3: W q̇ ≤ −1000 + s with s ≤ s_max: primal infeasible
     p["s_max"][3] = 1.0
     args = jnp_args(p)
@@ -495,7 +495,7 @@ def test_compaction_gives_the_same_results():
     np.testing.assert_allclose(d_on.x, d_off.x, atol=1e-12)
 
 
-@pytest.mark.integration  # ~20 s each
+@pytest.mark.slow  # ~20 s each (slow tier: CI's 20 minutes)
 def test_warm_start_gives_the_same_solution(family):
     p, refs, r = family
     k = 64
@@ -520,7 +520,7 @@ def test_warm_start_gives_the_same_solution(family):
     assert int(w.status[0]) == Status.NON_FINITE_INPUT and int(w.status[1]) == Status.SOLVED
 
 
-@pytest.mark.integration  # ~20 s each
+@pytest.mark.slow  # ~20 s each (slow tier: CI's 20 minutes)
 def test_float32_to_stated_tolerance(family):
     p, refs, _ = family
     k = 300

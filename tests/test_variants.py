@@ -1,6 +1,6 @@
 """Variants of the built-in scenarios that nothing was tuned on (tests/data/variants/: a
-yawed start, moved stepping stones; issue 37): they load in CI, and their plans reach the
-goal as the built-ins' do (slow tier)."""
+yawed start, moved and raised stepping stones, a wider gap, the gap crossing mirrored; issue
+37): they load in CI, and their plans reach the goal as the built-ins' do (slow tier)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ VARIANTS = sorted((Path(__file__).parent / "data" / "variants").glob("*.yaml"))
 
 
 def test_the_variants_load_with_their_own_names():
-    assert len(VARIANTS) >= 2
+    assert len(VARIANTS) >= 5
     for path in VARIANTS:
         assert load_scenario(path).name == path.stem
 
