@@ -152,13 +152,6 @@ def contact_wrench_matrix(points, normals, friction, K=8):
     return np.array(cols).T
 
 
-def pytest_collection_modifyitems(config, items):
-    """Run the notebooks last: their kernels then find the planner's compiled expand in
-    the session's compilation cache (written by test_planner's flat fixture) instead of
-    compiling it again (measured: the planning notebook 146 s first, 87 s after)."""
-    items.sort(key=lambda item: "test_notebooks.py" in item.nodeid)
-
-
 def balanced(com_xy, points, normals, mu, cap, K=8):
     """Oracle (scipy's HiGHS, independent of vfi_jax.support): is there a force distribution in
     the linearised friction cones of ``contact_wrench_matrix``, each foot's normal force ≤ cap ·
@@ -173,3 +166,23 @@ def balanced(com_xy, points, normals, mu, cap, K=8):
     b_ub = np.full(len(points), cap) if np.isfinite(cap) else None
     r = linprog(np.zeros(W.shape[1]), A_ub=A_ub, b_ub=b_ub, A_eq=W, b_eq=b, bounds=(0, None), method="highs")
     return r.status == 0
+
+
+
+# The heaviest modules first: pytest-xdist's loadscope hands modules to the workers in
+# collection order, so with the alphabetical order a heavy module (test_posture, test_qp) began
+# last and the other worker waited for it at the end. Worker-seconds per module of the fast tier
+# on the 2-core VM (2026-12-25, `--durations=0`), largest first; the rest keep their order after.
+HEAVY_FIRST = ("test_qp.py", "test_posture.py", "test_collision_capsules.py", "test_analyse.py", "test_stats.py",
+               "test_cvbfp.py", "test_qp_degenerate.py", "test_robot.py", "test_sim_validate.py", "test_support.py",
+               "test_qp_kernel.py", "test_qp_separable.py", "test_planner.py", "test_geometry_exact.py", "test_dq.py",
+               "test_sim_replay.py", "test_experiment.py", "test_pool.py", "test_reference_plans.py", "test_runs.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The modules of ``HEAVY_FIRST`` first, in its order; the notebooks last: their kernels
+    then find the planner's compiled expand in the session's compilation cache (written by
+    test_planner's flat fixture) instead of compiling it again (measured: the planning
+    notebook 146 s first, 87 s after). The sort is stable: each module keeps its order."""
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: (item.path.name == "test_notebooks.py", rank.get(item.path.name, len(rank))))

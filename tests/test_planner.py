@@ -122,7 +122,7 @@ def test_saved_plan_round_trips(flat, tmp_path):
     assert back.meta["device"]["platform"] == jax.devices()[0].platform
 
 
-@pytest.mark.integration  # three one-layer plans, ~30 s
+@pytest.mark.slow  # three one-layer plans, ~30 s (slow tier: CI's 20 minutes; CI's main job plans by name)
 def test_planner_plan_takes_a_loaded_scenario_and_vfi_jax_plan_also_a_name_or_a_path(flat):
     """Names and paths are resolved at the edge: ``planner.plan`` refuses them (TypeError),
     ``vfi_jax.plan`` loads them and plans the same as with the loaded scenario. One layer

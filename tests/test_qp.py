@@ -463,7 +463,7 @@ def test_leading_batch_axes_and_chunking():
     np.testing.assert_allclose(np.asarray(r_grid.qd).reshape(40, 25), r_flat.qd, atol=1e-10)
 
 
-@pytest.mark.integration  # ~50 s of batched solves
+@pytest.mark.slow  # ~50 s of batched solves (slow tier: CI's 20 minutes)
 def test_compaction_gives_the_same_results():
     """Compacting the unfinished lanes (compact=True, vfi_jax.batching) changes which
     lanes share a batch, not what each lane computes: the same statuses and iterations,
@@ -471,7 +471,7 @@ def test_compaction_gives_the_same_results():
     infeasible lane among solvable ones. In chunks of 16 (the CPU default; the batch of
     test_batched_cholesky_in_while_loop_does_not_hang is compacted unchunked)."""
     chunk = 16
-    p = random_posture_qps(np.random.default_rng(17), 96)  # 6 chunks, no remainder: one program to compile
+    p = random_posture_qps(np.random.default_rng(17), 192)  # 12 chunks, no remainder: one program to compile
     p["w"][3] = -1e3  # lane 3: W q̇ ≤ −1000 + s with s ≤ s_max: primal infeasible
     p["s_max"][3] = 1.0
     args = jnp_args(p)
