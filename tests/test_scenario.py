@@ -195,6 +195,13 @@ def test_with_params_changes_the_problem_the_posture_generator_gets():
     # the margin is data (Problem.balance_margin), so the two compile alike
     assert float(other.problem.balance_margin) == 0.02 and other.problem.params.balance_margin is None
     assert scm.with_params(sc, balance_margin=0.02).problem.params == sc.problem.params
+    # a Problem given full parameters (the margin a constant again) is refused, not silently ignored
+    import dataclasses
+
+    stray = dataclasses.replace(sc.problem, params=sc.params)
+    q0 = scm.start_configuration(sc, 0)
+    with pytest.raises(ValueError, match="make_problem"):
+        pm.generate_posture(stray, q0, scm.start_stance(sc, q0), 0, 0)
     assert sc.params.qp_backend == "ipm" and sc.problem.params.qp_backend == "ipm"  # the original is untouched
 
 

@@ -259,7 +259,11 @@ def solve_qp(
         row each with a diagonal cost and no equality (slacks) are eliminated in every
         Newton step (``separable_columns``, ``kkt.Separable``; docs/qp.md, "The generic
         path"), so the factorisation is of the other variables only; traced inputs, or
-        "dense", factor the whole (N, N) matrix. The answer is the same to round-off.
+        "dense", factor the whole (N, N) matrix. The answer is the same to round-off. The
+        check is a call of its own and a copy of the patterns to the host: on the 2-core VM a
+        single 8-variable QP without slacks took 0.39 ms with it and 0.21 ms with "dense"
+        (a single posture QP in this form 2.0 ms against 5.0), so many small calls without
+        slacks are faster with "dense".
 
     The batch axes *B of all arguments broadcast together. The dtype is that of the
     inputs (float64 or float32). Returns a ``QPResult``. Compiled (``jax.jit``) for each
