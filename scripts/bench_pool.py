@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import time
 import typing
 from pathlib import Path
@@ -112,6 +113,10 @@ def main():
     ap.add_argument("--log", action="store_true", help="print every round")
     ap.add_argument("--out", default="benchmarks/pool.json")
     a = ap.parse_args()
+    if a.precompile and a.compile_processes != 1:
+        # before anything touches the GPU: a parent that preallocates 75 % of it leaves the compiling children
+        # too little (H200, batches up to 16,384: out of memory in XLA's autotuner, 2026-12-25)
+        os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     scenarios = [load_scenario(n) for n in a.scenarios or builtin_scenarios()]
     if a.qp_backend is not None:
         scenarios = [with_params(sc, qp_backend=a.qp_backend) for sc in scenarios]

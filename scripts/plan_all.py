@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 import typing
 from pathlib import Path
@@ -96,6 +97,10 @@ def main():
     ap.add_argument("--batches", type=batch_sizes, default="8,1024,2", metavar="MIN,MAX,RATIO",
                     help="the pool's batch sizes (vfi-jax plan --batches)")
     a = ap.parse_args()
+    if a.precompile and a.compile_processes != 1:
+        # before anything touches the GPU: a parent that preallocates 75 % of it leaves the compiling children
+        # too little (H200, batches up to 16,384: out of memory in XLA's autotuner, 2026-12-25)
+        os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     names = a.scenarios or builtin_scenarios()
     if a.batch_size is not None:
         a.batches = batch_sizes(f"{a.batch_size},{a.batch_size},2")

@@ -8,7 +8,8 @@ writes JSON (and, with ``--jsonl``, one line per plan).
 Variants: ``default``; for each key that ``configs/planner/paper.yaml`` sets, ``default`` with
 that one key at the paper's value (written as a one-key preset over ``default``, so it
 overrides the scenario's own value as the paper preset does), named ``<section>.<key>``; and
-``paper`` itself. Each variant runs at its own horizon (``default``'s 1, ``search.horizon``'s
+``paper`` itself; and any ``--extra NAME=PLANNER`` (a planner file or built-in name, e.g.
+an earlier model to measure against). Each variant runs at its own horizon (``default``'s 1, ``search.horizon``'s
 and ``paper``'s 2) unless ``--horizon`` sets one for all (then the ``search.horizon`` variant is
 left out). A variant that leaves a scenario as default plans it (the scenario sets that value
 already) is not planned again. A plan's budget is ``--max-calls`` posture calls (load-independent) and ``--timeout``.
@@ -80,7 +81,10 @@ def main():
     ap.add_argument("--timeout", type=float, default=1e9, help="per-plan wall-clock limit (s)")
     ap.add_argument("--only", nargs="+", default=None, help="these variants only (names as in the table)")
     ap.add_argument("--batch", type=int, default=16, help="one batch size (one compile per variant and scenario)")
+    ap.add_argument("--extra", nargs="+", default=[], metavar="NAME=PLANNER",
+                    help="more variants: a name and a planner file (or built-in name)")
     ap.add_argument("--jsonl", default=None, help="append one line per plan, as it ends")
+    ap.add_argument("--plans-dir", default=None, help="with --jsonl: save every plan under DIR/<variant>/")
     ap.add_argument("--out", default="benchmarks/preset_effects.json")
     ap.add_argument("--table", default=None, metavar="JSON", help="print the table of this earlier run and stop")
     a = ap.parse_args()
@@ -89,7 +93,9 @@ def main():
         return
     budgets = {"max_posture_calls": a.max_calls, "timeout_s": a.timeout}
     with tempfile.TemporaryDirectory() as tmp:
-        chosen = {k: v for k, v in variants(Path(tmp), a.horizon).items() if a.only is None or k in a.only}
+        extra = dict(e.split("=", 1) for e in a.extra)
+        chosen = {k: v for k, v in {**variants(Path(tmp), a.horizon), **extra}.items()
+                  if a.only is None or k in a.only or k in extra}
         todo, names, same = [], [], []
         base = {j.scenario.name: j.scenario for j in jobs(a.scenarios, [0], a.horizon, **budgets)}
         for name, planner in chosen.items():
@@ -102,12 +108,13 @@ def main():
                 names.append(name)
         for s_ in sorted(set(same)):
             print(f"same as default, not planned: {s_}")
-        writer = RunWriter(a.jsonl) if a.jsonl else None
+        writers = {name: RunWriter(a.jsonl, a.plans_dir, name if a.plans_dir else "") for name in chosen} \
+            if a.jsonl else {}
         rows = []
         print(f"{len(todo)} plans: {len(chosen)} variants x {len(a.scenarios)} scenarios x {len(a.seeds)} seeds",
               flush=True)
         for i, p in pool.pooled(todo, sizes=pool.Buckets(a.batch, a.batch, 2)):
-            row = {"variant": names[i], **(writer.write(p) if writer else record(p))}
+            row = {"variant": names[i], **(writers[names[i]].write(p) if writers else record(p))}
             rows.append(row)
             print(f"{row['variant']:28s} {row['scenario']:16s} h{row['horizon']} s{row['seed']} {row['status']:13s} "
                   f"changes {row.get('n_stance_changes', '-')} calls {row.get('n_posture_calls', '-')}", flush=True)

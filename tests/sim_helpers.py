@@ -10,9 +10,9 @@ from vfi_jax.sim.validate import qpos_of
 
 KINEMATIC_CHECKS = ["contact_drift", "contact_on_surface", "penetration", "self_collision", "joint_limits",
                     "unit_quaternion", "balance", "torques"]
-# What today's plans fail: the planner keeps only the foot spheres apart (constraint (9)), and
-# neighbouring legs' femurs and tibias overlap by up to ~33 mm on flat ground (issue 37).
-KNOWN_FAILURES = {"self_collision"}
+# What today's plans fail: nothing, since the exact collision models are the default (issue 37).
+# With the feet-only (9) of the `paper` preset, neighbouring femurs overlapped by up to ~33 mm on flat ground.
+KNOWN_FAILURES: set[str] = set()
 
 
 def failed(report):

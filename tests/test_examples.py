@@ -33,5 +33,5 @@ def test_the_examples_run(tmp_path):
     assert "onto the wall: SUCCESS" in _run("02_posture_call.py", tmp_path)
     assert "REACHED_GOAL" in _run("03_plan.py", tmp_path)
     assert (tmp_path / "out" / "examples" / "flat_ground" / "plan.npz").exists()
-    assert "FAIL out/examples/flat_ground: self_collision" in _run("04_validate.py", tmp_path)  # legs overlap
+    assert "PASS out/examples/flat_ground" in _run("04_validate.py", tmp_path)  # kinematic checks and the replay
     assert "stance changes: A" in _run("05_compare_variants.py", tmp_path)

@@ -20,7 +20,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("vfi_jax.dq", "vfi_jax.machine", "vfi_jax.devices", "vfi_jax.batching", "vfi_jax.config",
      "vfi_jax.config.schema"),
     ("vfi_jax.geometry", "vfi_jax.robot", "vfi_jax.environment", "vfi_jax.guide", "vfi_jax.qp", "vfi_jax.search"),
-    ("vfi_jax.support", "vfi_jax.constraints"),
+    ("vfi_jax.support", "vfi_jax.constraints", "vfi_jax.torques"),
     ("vfi_jax.posture",),
     ("vfi_jax.scenario", "vfi_jax.plan", "vfi_jax.scenes"),
     ("vfi_jax.config.robot", "vfi_jax.config.planner", "vfi_jax.config.scenario"),

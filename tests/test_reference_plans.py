@@ -6,7 +6,10 @@ support polygons' LPs go through ``qp.solve_qp``, which since then solves rows w
 equalities, and that moved the plans by round-off (≤ 3.6e-7 in q) with the same steps, stances,
 statuses and counts; and again at b2b9c74, whose balance margin is data of the compiled call
 rather than a constant (round-off again: ≤ 4e-7 in q, the same steps, stances, statuses and
-counts). A change that is
+counts); and again when the exact collision models (``collision`` and ``self_collision``:
+capsules) became the default (issue 37), which changes the plans by design: flat_ground now takes
+7 steps (14 stance changes, 42 calls; 6 steps before), stepping_stones 11 (22, 167 calls; 10
+before). A change that is
 meant to preserve behaviour must leave them alone: the same executed steps, moves, feet and
 surfaces of interest, stances and statuses, and every position within 1e-9 (m; quaternion
 components, rad). A change that is meant to alter plans regenerates them and says so.

@@ -32,12 +32,12 @@ def test_validate_all_script_tables_every_plan_under_a_folder(short, tmp_path, c
     assert d["versions"]["mujoco"] == mujoco.__version__ and d["dtypes"] == [p.meta["dtype"]]
     out_lines = capsys.readouterr().out.splitlines()
     rows = [line for line in out_lines if line.startswith("| a-plan")]
-    assert len(rows) == 1 and "| FAIL: self_collision |" in rows[0]
+    assert len(rows) == 1 and rows[0].startswith("| a-plan | — | pass |")
     # a broken plan is an ERROR row; the others are still validated
     (tmp_path / "plans" / "b-plan" / "plan.npz").write_bytes(b"not a plan")
     assert script.main([str(tmp_path / "plans"), "--no-physics", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
-    assert [r["verdict"] for r in d["reports"]] == ["FAIL", "ERROR"]
+    assert [r["verdict"] for r in d["reports"]] == ["PASS", "ERROR"]
     assert any(line.startswith("| b-plan | — | ERROR |") for line in capsys.readouterr().out.splitlines())
     # both replay controllers, one report each
     assert script.main([str(tmp_path / "plans" / "a-plan"), "--controllers", "force", "servo", "--out", str(out)]) == 0

@@ -68,14 +68,21 @@ def test_balance_margin_hand_cases_and_sign_against_an_oracle_lp(rng):
 # --- the validator on a real plan ---------------------------------------------------
 
 
-def test_the_flat_ground_plan_passes_validation_but_for_its_legs_overlapping(flat, sim):
+def test_the_flat_ground_plan_passes_every_kinematic_check(flat, sim):
+    """The default planner's plan (exact collision models) keeps its legs apart and out of the
+    floor; the report has a row per step whose worst values make up each check's worst."""
     sc, p = flat
     report = validate_plan(p, sc, sim, physics=False)
-    assert failed(report) == KNOWN_FAILURES, report["summary"]
-    overlap = check(report, "self_collision")
-    assert 0.02 < overlap["worst"] < 0.05 and "femur" in overlap["where"]["geom"] + overlap["where"]["with"]
+    assert failed(report) == KNOWN_FAILURES == set(), report["summary"]
+    assert check(report, "self_collision")["worst"] <= 0.0
     assert [c["name"] for c in report["checks"]] == KINEMATIC_CHECKS
     assert check(report, "balance")["worst"] > 0.0  # strictly inside
+    steps = report["steps"]
+    assert [r["step"] for r in steps] == list(range(p.meta["n_steps"])) and not any(r["failed"] for r in steps)
+    for c in report["checks"]:
+        if c["per_step"]:
+            values = [v for v in (r["values"][c["name"]] for r in steps) if v is not None]
+            assert (min(values) if c["lower_is_worse"] else max(values)) == pytest.approx(c["worst"], abs=1e-12), c
 
 
 def _corrupted(p, **arrays):
@@ -147,6 +154,10 @@ def test_a_foot_pushed_2_cm_into_the_floor_fails_penetration(short, sim):
     assert not pen["passed"] and pen["where"]["sample"] == i
     assert pen["where"]["geom"] == f"{sc.robot.leg_names[f]}_foot"
     assert pen["where"]["depth"] == pytest.approx(0.02, abs=0.002)
+    k = int(p.step[i])  # the per-step report puts it in that step, and in no other
+    assert [row["step"] for row in r["steps"] if "penetration" in row["failed"]] == [k]
+    assert r["steps"][k]["values"]["penetration"] == pytest.approx(pen["worst"], abs=1e-12)
+    assert f"first failing step {k} (" in r["summary"]
 
 
 def test_a_joint_past_its_limit_fails_joint_limits(short, sim):

@@ -21,14 +21,15 @@ def test_the_variants_load_with_their_own_names():
 
 
 # what a variant's plans fail beyond KNOWN_FAILURES, and why (benchmarks/RESULTS.md, "Variants nothing was
-# tuned on"): the point model of (8) keeps the foot spheres off a box's faces, not off its edges
-KNOWN_HERE = {"stepping_stones_raised": {"penetration"}}
+# tuned on"): nothing since the exact collision models are the default (the point model of (8) let the
+# raised stones' plans put a foot sphere 2.9 mm into a box's edge)
+KNOWN_HERE: dict[str, set[str]] = {}
 
 
 @pytest.mark.slow  # ~20-60 s a plan on 2 cores, with the compiles
 @pytest.mark.timeout(3600)
 @pytest.mark.parametrize("path", VARIANTS, ids=[p.stem for p in VARIANTS])
-def test_variant_plans_reach_their_goals_and_pass_validation_but_for_self_collision(path):
+def test_variant_plans_reach_their_goals_and_pass_every_kinematic_check(path):
     """Seeds 0 and 1 at the variant's horizon: REACHED_GOAL, and MuJoCo's kinematic checks
     fail only where every plan fails today (``KNOWN_FAILURES``) and where this variant's do
     (``KNOWN_HERE``)."""

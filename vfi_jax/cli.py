@@ -67,7 +67,7 @@ def _load_plan_arg(path):
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from vfi_jax.config.scenario import load_scenario
-    from vfi_jax.sim.report import validate_plan, write_report
+    from vfi_jax.sim.report import step_table, validate_plan, write_report
     from vfi_jax.sim.scene import load_sim_config
 
     plan = _load_plan_arg(args.plan)
@@ -78,6 +78,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         for c in report["checks"]:
             print(f"  {'ok  ' if c['passed'] else 'FAIL'} {c['name']:20s} worst {c['worst']:.4g} {c['unit']} "
                   f"(tolerance {c['tolerance']:.4g})")
+        if args.steps:
+            print(step_table(report))
         print(f"  wrote {out}")
     print(report["summary"])
     return 0 if report["verdict"] == "PASS" else EXIT_PLAN_FAILED
@@ -475,6 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="simulation settings YAML (default: configs/sim/default.yaml)")
     p.add_argument("--no-physics", action="store_true", help="kinematic checks only, no physics replay")
     p.add_argument("--report", default=None, help="JSON report path (default: <plan dir>/validation.json)")
+    p.add_argument("--steps", action="store_true", help="print each step's worst values and failed checks")
     p.add_argument("-q", "--quiet", action="store_true", help="print the verdict line only")
     p.set_defaults(func=_cmd_validate)
 

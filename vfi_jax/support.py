@@ -102,7 +102,7 @@ def _tangent_basis(n):
     return t1, jnp.cross(n, t1)
 
 
-def _generators(normals, friction, K):
+def generators(normals, friction, K):
     """Cone generators u_ik (N, K, 3) of the inscribed friction pyramid."""
     t1, t2 = _tangent_basis(normals)
     th = 2.0 * jnp.pi * jnp.arange(K) / K
@@ -117,7 +117,7 @@ def _lp_data(points, normals, in_contact, friction, params: SupportParams):
     is the CoM position the forces balance.
     """
     N, K = points.shape[0], params.n_generators
-    u = _generators(normals, friction, K)  # (N, K, 3)
+    u = generators(normals, friction, K)  # (N, K, 3)
     torque = jnp.cross(points[:, None, :], u)  # (N, K, 3), per unit λ
     u, torque = u.reshape(N * K, 3), torque.reshape(N * K, 3)
     A = jnp.concatenate([u.T, torque[:, 2:3].T], axis=0)  # Σf = (0,0,1), τ_z = 0

@@ -43,11 +43,17 @@ posture:
                         # step's validity check all of them (0: all in the QP too). chimney_walking's first
                         # layer: 1,293 rows a QP become 157, 4.4x faster on 2 cores, the same statuses and
                         # QP counts, q within 1e-7 (docs/posture.md); one-plane scenarios have fewer than 64
-  collision: points      # (8): robot points against the faces Π_obj(q); capsules: links, feet and trunk against
-                         # each box by exact distances (edges and corners too), points against single faces
-  self_collision: feet   # (9) between the foot spheres, as before; capsules: the robot YAML's 152 capsule pairs
-                         # (links, feet, trunk box; exact distances), measured in benchmarks/RESULTS.md
+  collision: capsules    # (8): the link capsules, foot spheres and trunk box against each box obstacle by exact
+                         # distances (edges and corners too), points against single faces; points: the robot's
+                         # points against the faces Π_obj(q) only (the paper's reading; a link across a box edge
+                         # goes unseen). capsules costs 1.3-1.6x the planning time and 5-21 % more stance changes,
+                         # and removes every penetration (benchmarks/RESULTS.md, "The exact collision model")
+  self_collision: capsules  # (9): the robot YAML's 152 capsule pairs (links, feet, trunk box; exact distances);
+                         # feet: the 15 foot-sphere pairs only, with which neighbouring femurs overlap by 24-40 mm
   self_collision_rows: 16  # with capsules: QP (6) keeps the 16 pairs nearest to contact, the check all
+  torque_ratio: .inf     # every accepted step's static joint torques within this fraction of the actuators'
+                         # limit (the least worst over the holding contacts' force distributions, vfi_jax.torques);
+                         # a validity check, not a VFI row: a call that needs more backs off and fails. .inf: off
   blocking:             # §4.3: a foot may not cross in front of its blocking foot
     L1: null
     L2: L1

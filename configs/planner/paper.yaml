@@ -15,6 +15,9 @@ posture:
   task_speed: .inf        # the task error is η_o x̃ as printed, not capped
   waypoint_handover: 0.0  # §4.4's p_T: the end of the segment holding p_U
   balance_margin: 0.0     # (10) as printed: the CoM inside the support polygon (less b_d), no margin of ours
+  collision: points       # (8) as §4.1 states it: robot primitives against the planes Π_obj(q); our points and
+                          # capsule endpoints, not exact distances to box edges and corners (ours: capsules)
+  self_collision: feet    # (9) between primitives "forbidden from colliding"; the paper names no pairs: the feet
 
 search:
   horizon: 2              # "RHCP used a two-step planning horizon" (§6)

@@ -44,7 +44,7 @@ _POSTURE_FIELDS = {
     "trajectory_length": cfg.Int(min=2), "contact_rows": cfg.Str(choices=("linear", "squared")),
     "collision_rows": cfg.Int(min=0), "collision": cfg.Str(choices=("points", "capsules")),
     "self_collision": cfg.Str(choices=("feet", "capsules")),
-    "self_collision_rows": cfg.Int(min=0),
+    "self_collision_rows": cfg.Int(min=0), "torque_ratio": cfg.Float(positive=True, infinite=True),
     "blocking": cfg.Table(cfg.Nullable(cfg.Str())),
 }
 POSTURE_SCHEMA = cfg.Record({k: cfg.Field(v, None) for k, v in _POSTURE_FIELDS.items()})

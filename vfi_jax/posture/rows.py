@@ -6,10 +6,13 @@ faces in (8); the feet each other in (9); the CoM the support polygon without th
 (10) (while lifting, the check uses the polygon with it instead); the stance feet keep
 their contacts in (11); the torso tilt is bounded in (14); the FOI keeps inside the target
 patch in (15) (placement, and transition once inside), behind its blocking foot in (16),
-and within the placement height of π_con in (17) (placement).
+and within the placement height of π_con in (17) (placement). With a finite
+``torque_ratio`` the check also bounds the static joint torques (``vfi_jax.torques``).
 """
 
 from __future__ import annotations
+
+import math
 
 import jax
 import jax.numpy as jnp
@@ -23,6 +26,7 @@ from vfi_jax.posture.call import Call, feet_onehot, foi_distances, prepare
 from vfi_jax.posture.types import LIFT, PLACE, TRANSITION, PostureParams, Problem, Stance
 from vfi_jax.robot import POS, ROT, Robot, capsule_radius, capsules, kinematics_and_jacobians
 from vfi_jax.support import com_margin
+from vfi_jax.torques import torque_ratio
 
 
 def _is_foot_body(robot: Robot, body: int) -> bool:
@@ -219,9 +223,25 @@ def constraint_margins(problem: Problem, q, stance: Stance, foot, surface, stage
     return {name: jnp.max(jnp.where(r.mask, r.violation, -jnp.inf)) for name, r in zip(ROW_GROUPS, rows)}
 
 
+def holding_torque_ratio(problem: Problem, call: Call, kin, jac, stage):
+    """() the torque ratio (``vfi_jax.torques``) at ``kin``/``jac`` of the contacts that hold the
+    robot in ``stage``: all of the stance while lifting, all but the FOI after (as
+    ``vfi_jax.sim.validate`` holds them), at the feet's contact points (centre − r n)."""
+    p, robot, stance = problem.params, problem.robot, call.stance
+    holding = stance.in_contact & ~(feet_onehot(call.foot, robot.n_legs) & (jnp.asarray(stage) != LIFT))
+    points = kin.feet - robot.foot_radius[:, None] * stance.normals
+    mu = p.friction_margin * problem.env.friction[jnp.clip(stance.surface, 0)]
+    return torque_ratio(robot, kin, jac, points, stance.normals, holding, mu, p.support.n_generators,
+                        p.support.max_normal_force)[0]
+
+
 def is_valid(problem, call, q, kin, jac, stage, inside=None):
-    """() bool: the non-inflated check of q (25,) for ``stage`` (tolerance 1e-12 for round-off)."""
+    """() bool: the non-inflated check of q (25,) for ``stage`` (tolerance 1e-12 for round-off),
+    and, with a finite ``torque_ratio``, the static joint torques (:func:`holding_torque_ratio`)."""
     rows, check, extra, _ = stage_rows(problem, call, q, kin, jac, stage, inside, nearest=False)
     g = jnp.where(check & rows.mask, rows.violation, -jnp.inf)
     lim = C.joint_limit_violation(q, *configuration_limits(problem.robot))
-    return (jnp.max(g) <= 1e-12) & (extra <= 1e-12) & (lim <= 1e-12)
+    ok = (jnp.max(g) <= 1e-12) & (extra <= 1e-12) & (lim <= 1e-12)
+    if math.isfinite(problem.params.torque_ratio):
+        ok = ok & (holding_torque_ratio(problem, call, kin, jac, stage) <= problem.params.torque_ratio)
+    return ok

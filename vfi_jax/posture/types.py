@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 from dataclasses import dataclass, field
 
 import jax
@@ -85,15 +86,18 @@ class PostureParams:
     # QP (6) keeps the collision rows (8) of this many (point, face) pairs nearest to contact (0: all);
     # the validity check of a step keeps all of them
     collision_rows: int = 64
-    # (8): "points", the robot's points against the obstacle faces Π_obj(q) (the paper's); "capsules",
-    # the link capsules, foot spheres and trunk box against each box obstacle by exact distances (its
-    # edges and corners too), the points against the single faces (half-spaces) only
-    collision: str = "points"
-    # (9): "feet", the foot spheres' 15 pairs; "capsules", the robot's self_collision.pairs (links, feet and
-    # the trunk box, exact capsule distances, d_safe apart; feet foot_clearance apart), of which QP (6)
-    # keeps the self_collision_rows nearest to contact and the validity check all
-    self_collision: str = "feet"
+    # (8): "capsules", the link capsules, foot spheres and trunk box against each box obstacle by exact
+    # distances (its edges and corners too), the points against the single faces (half-spaces) only;
+    # "points", the robot's points against the obstacle faces Π_obj(q) (the paper's reading, `paper` preset)
+    collision: str = "capsules"
+    # (9): "capsules", the robot's self_collision.pairs (links, feet and the trunk box, exact capsule
+    # distances, d_safe apart; feet foot_clearance apart), of which QP (6) keeps the self_collision_rows
+    # nearest to contact and the validity check all; "feet", the foot spheres' 15 pairs (`paper` preset)
+    self_collision: str = "capsules"
     self_collision_rows: int = 16
+    # every accepted step's static joint torques within this fraction of the actuators' limit, over the
+    # force distributions of its holding contacts (vfi_jax.torques; a validity check: inf, off)
+    torque_ratio: float = math.inf
     qp_backend: str = "ipm"  # vfi_jax.qp.solve_posture_qp's backend: ipm, pallas, cuda (GPU) or jaxopt_osqp
     qp_linalg: str = "auto"  # Newton-matrix factorisation of the IPM (vfi_jax.qp.cholesky; "auto": qp's default)
     qp_compact: bool = True  # vmapped batches compact their unfinished calls and QP solves (vfi_jax.batching)

@@ -49,7 +49,7 @@ import mujoco
 import numpy as np
 
 from vfi_jax.sim.control import foot_sites, make_controller
-from vfi_jax.sim.validate import Check, holding_contacts, qpos_of
+from vfi_jax.sim.validate import Check, by_step, holding_contacts, qpos_of
 
 UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
 
@@ -274,22 +274,26 @@ def tracking_checks(plan, trace: Trace, qpos, settings) -> list[Check]:
     worst_p, where_p = _worst(perr, float(np.linalg.norm(end[:3] - qpos[-1, :3])), plan)
     worst_a, where_a = _worst(aerr, _angle(end[3:7], qpos[-1, 3:7]), plan)
     return [Check("torso_position", worst_p <= settings["torso_position_tol"], worst_p,
-                  settings["torso_position_tol"], "m", where_p, "simulated torso position to the plan's"),
+                  settings["torso_position_tol"], "m", where_p, "simulated torso position to the plan's",
+                  by_step(plan, perr)),
             Check("torso_orientation", worst_a <= settings["torso_angle_tol"], worst_a, settings["torso_angle_tol"],
-                  "rad", where_a, "simulated torso orientation to the plan's")]
+                  "rad", where_a, "simulated torso orientation to the plan's", by_step(plan, aerr))]
 
 
 def slip_check(plan, trace: Trace, settings) -> Check:
     """``contact_slip`` of a completed run: how far each contact's material point slid
     since the contact began (rolling excluded), at every sample it holds."""
     worst, where = 0.0, {}
+    slid = np.zeros(len(plan.q))
     for i, (use, _before, moving) in enumerate(holding_contacts(plan)):
         for f in use:
+            if f != moving:
+                slid[i] = max(slid[i], float(trace.slip[i, f]))
             if f != moving and trace.slip[i, f] > worst:
                 worst, where = float(trace.slip[i, f]), {"sample": i, "step": int(plan.step[i]),
                                                          "foot": plan.meta["leg_names"][f]}
     return Check("contact_slip", worst <= settings["slip_tol"], worst, settings["slip_tol"], "m", where,
-                 "how far a planned contact slid over its surface since its contact began")
+                 "how far a planned contact slid over its surface since its contact began", by_step(plan, slid))
 
 
 def replay_checks(plan, model, scenario, sim) -> tuple[list[Check], dict]:

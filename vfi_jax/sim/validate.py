@@ -49,7 +49,10 @@ PYRAMID_EDGES = 16
 @dataclass
 class Check:
     """One check's outcome. ``worst`` is the value the tolerance applies to (a distance in
-    m, an angle in rad, or a count), ``where`` the sample / step / foot of that value."""
+    m, an angle in rad, or a count), ``where`` the sample / step / foot of that value;
+    ``per_step`` the same worst value within each step of the plan (None where the check has
+    no value in a step; empty for checks that are not per sample), and ``lower_is_worse``
+    whether the value fails below −tolerance (a margin) rather than above the tolerance."""
 
     name: str
     passed: bool
@@ -58,9 +61,29 @@ class Check:
     unit: str
     where: dict = field(default_factory=dict)
     detail: str = ""
+    per_step: list = field(default_factory=list)
+    lower_is_worse: bool = False
+
+    def fails(self, value) -> bool:
+        """Whether ``value`` (one of ``per_step``) breaks the tolerance."""
+        if value is None:
+            return False
+        return value < -self.tolerance if self.lower_is_worse else value > self.tolerance
 
     def as_dict(self):
         return dataclasses.asdict(self)
+
+
+def by_step(plan, values, lower_is_worse=False) -> list:
+    """Per step k of ``plan``, the worst of the per-sample ``values`` (T,) over the samples of
+    step k (``plan.step``; NaN: not evaluated there): the largest, or with ``lower_is_worse``
+    the smallest; None where step k has no evaluated sample."""
+    values = np.asarray(values, float)
+    out = []
+    for k in range(len(plan.witness_q)):
+        v = values[(plan.step == k) & ~np.isnan(values)]
+        out.append(None if v.size == 0 else float(v.min() if lower_is_worse else v.max()))
+    return out
 
 
 def qpos_of(q):
@@ -220,6 +243,7 @@ def _pose_pass(plan, model, data, tol):
     com = np.empty((T, 3))
     pen = (-np.inf, {})  # (excess over tolerance, where)
     depth_worst = 0.0
+    excess = np.zeros(T)
     for t in range(T):
         data.qpos[:] = qpos[t]
         mujoco.mj_fwdPosition(model, data)
@@ -229,6 +253,7 @@ def _pose_pass(plan, model, data, tol):
             g = c.geom1 if model.geom_bodyid[c.geom1] != 0 else c.geom2
             allowed = r_sphere + tol["foot_penetration"] if g in feet_geoms else tol["link_penetration"]
             depth_worst = max(depth_worst, -float(c.dist))
+            excess[t] = max(excess[t], -float(c.dist) - allowed)
             if -c.dist - allowed > pen[0]:
                 other = c.geom2 if g == c.geom1 else c.geom1
                 pen = (-c.dist - allowed, {"sample": t, "step": int(plan.step[t]), "geom": model.geom(g).name,
@@ -236,7 +261,7 @@ def _pose_pass(plan, model, data, tol):
                                            "allowed": allowed})
     check = Check("penetration", pen[0] <= 0, max(pen[0], 0.0), 0.0, "m", pen[1],
                   f"deepest robot–environment penetration beyond its allowance (deepest overall "
-                  f"{depth_worst:.4g} m)")
+                  f"{depth_worst:.4g} m)", by_step(plan, excess))
     return feet, com, check
 
 
@@ -247,17 +272,20 @@ def _drift_check(plan, model, feet, tol) -> Check:
     radius = np.array([model.geom(f"{leg}_foot").size[0] for leg in legs])
     centres = plan.stance_points + radius[None, :, None] * plan.stance_normals
     worst, where = 0.0, {}
+    per_step: list = []
     for k, (rows, before) in enumerate(support_steps(plan)):
         moving = plan.foot_of_interest[k]
+        per_step.append(None if len(rows) == 0 else 0.0)
         for f in range(len(legs)):
             if f == moving or not plan.stance_in_contact[before, f] or len(rows) == 0:
                 continue
             d = np.linalg.norm(feet[rows, f] - centres[before, f], axis=-1)
             i = int(np.argmax(d))
+            per_step[k] = max(per_step[k], float(d[i]))
             if d[i] > worst:
                 worst, where = float(d[i]), {"sample": int(rows[i]), "step": k, "foot": legs[f]}
     return Check("contact_drift", worst <= r_sphere + tol["drift_tol"], worst, r_sphere + tol["drift_tol"], "m",
-                 where, "contact foot centre to its stance point's foot centre")
+                 where, "contact foot centre to its stance point's foot centre", per_step)
 
 
 def _surface_check(plan, model, data, tol) -> Check:
@@ -291,9 +319,9 @@ def _joint_checks(plan, model, tol) -> list[Check]:
     qerr = np.abs(np.linalg.norm(plan.q[:, :4], axis=-1) - 1.0)
     return [Check("joint_limits", excess[t, j] <= tol["joint_tol"], max(float(excess[t, j]), 0.0),
                   tol["joint_tol"], "rad", {"sample": int(t), "joint": model.joint(int(j) + 1).name},
-                  "beyond the hinge range"),
+                  "beyond the hinge range", by_step(plan, np.maximum(excess.max(axis=1), 0.0))),
             Check("unit_quaternion", qerr.max() <= 1e-9, float(qerr.max()), 1e-9, "",
-                  {"sample": int(np.argmax(qerr))}, "| ‖r‖ − 1 |")]
+                  {"sample": int(np.argmax(qerr))}, "| ‖r‖ − 1 |", by_step(plan, qerr))]
 
 
 def _balance_check(plan, model, scenario, com, tol) -> Check:
@@ -302,13 +330,16 @@ def _balance_check(plan, model, scenario, com, tol) -> Check:
     mu_of = {name: float(model.geom(f"surface_{scene_name(name)}").friction[0]) for name in surfaces}  # the scene's μ
     cap = float(scenario.params.support.max_normal_force)
     worst, where = np.inf, {}
+    margins = np.empty(len(com))
     for i, (use, before, _) in enumerate(holding_contacts(plan)):
         mu = [mu_of[surfaces[plan.stance_surface[before, f]]] for f in use]
         m = balance_margin(com[i, :2], plan.stance_points[before, use], plan.stance_normals[before, use], mu, cap)
+        margins[i] = m
         if m < worst:
             worst, where = m, {"sample": i, "step": int(plan.step[i]), "stage": int(plan.stage[i])}
     return Check("balance", worst >= -tol["balance_tol"], float(worst), tol["balance_tol"], "m", where,
-                 "signed L1 distance of MuJoCo's CoM to the support region's boundary (positive inside)")
+                 "signed L1 distance of MuJoCo's CoM to the support region's boundary (positive inside)",
+                 by_step(plan, margins, lower_is_worse=True), lower_is_worse=True)
 
 
 # ---------------------------------------------------------------------------------
@@ -340,16 +371,19 @@ def _self_collision_check(plan, model, data, tol) -> Check:
     qpos = qpos_of(plan.q)
     fromto = np.zeros(6)
     worst, where = 0.0, dict[str, object]()
+    deepest = np.zeros(len(qpos))
     for t in range(len(qpos)):
         data.qpos[:] = qpos[t]
         mujoco.mj_fwdPosition(model, data)
         for g1, g2 in pairs:
             depth = -mujoco.mj_geomDistance(model, data, g1, g2, 0.01, fromto)
+            deepest[t] = max(deepest[t], depth)
             if depth > worst:
                 worst, where = depth, {"sample": t, "step": int(plan.step[t]), "geom": model.geom(g1).name,
                                        "with": model.geom(g2).name}
     return Check("self_collision", worst <= tol["self_collision_tol"], float(worst), tol["self_collision_tol"], "m",
-                 where, f"deepest overlap of two robot geoms not joined by a joint ({len(pairs)} pairs)")
+                 where, f"deepest overlap of two robot geoms not joined by a joint ({len(pairs)} pairs)",
+                 by_step(plan, deepest))
 
 
 # ---------------------------------------------------------------------------------
@@ -357,10 +391,10 @@ def _self_collision_check(plan, model, data, tol) -> Check:
 # ---------------------------------------------------------------------------------
 
 
-def static_torque_ratio(model, data, bodies, points, normals, mu, cap=np.inf):
+def static_torque_ratio(model, data, bodies, points, normals, mu, cap=np.inf, edges=PYRAMID_EDGES):
     """How hard the joints must work to hold the robot still at ``data``'s posture (after
     ``mj_fwdPosition``; sets ``data.qvel`` to zero): the least, over contact forces in the inscribed friction pyramids
-    (:data:`PYRAMID_EDGES` edges) of the contacts at ``points`` (N, 3, on the foot ``bodies``
+    (``edges`` edges, :data:`PYRAMID_EDGES` by default) of the contacts at ``points`` (N, 3, on the foot ``bodies``
     (N,) ids) with unit ``normals`` (N, 3) and friction ``mu`` (N,), each normal force
     ≤ ``cap`` (N), of max_j |τ_j| / limit_j, where τ = g(q) − Σ J_iᵀ f_i are the hinge torques
     of the static equilibrium (g the gravity forces, ``mj_rne`` at zero velocity; J_i the
@@ -374,8 +408,8 @@ def static_torque_ratio(model, data, bodies, points, normals, mu, cap=np.inf):
     mujoco.mj_rne(model, data, 0, bias)  # g(q): gravity, at zero velocity
     limit = torque_limits(model)
     dofs = model.jnt_dofadr[model.actuator_trnid[:, 0]]  # each actuator's hinge dof
-    W = pyramid_wrenches(points, normals, mu)[:3]  # (3, N·E) edge directions, contact-major
-    E = PYRAMID_EDGES
+    W = pyramid_wrenches(points, normals, mu, edges)[:3]  # (3, N·E) edge directions, contact-major
+    E = edges
     G = np.zeros((nv, W.shape[1]))  # generalised force of each unit edge force
     jac = np.zeros((3, nv))
     for i, (body, p) in enumerate(zip(bodies, points)):
@@ -413,6 +447,7 @@ def _torque_check(plan, model, data, scenario, stride) -> Check:
     holding = holding_contacts(plan)
     last = np.r_[np.flatnonzero(np.diff(plan.step)), len(qpos) - 1]
     worst, where = 0.0, dict[str, object]()
+    ratios = np.full(len(qpos), np.nan)
     for i in sorted(set(range(0, len(qpos), stride)) | set(last.tolist())):
         use, before, _ = holding[i]
         data.qpos[:] = qpos[i]
@@ -422,6 +457,7 @@ def _torque_check(plan, model, data, scenario, stride) -> Check:
         mu = [mu_of[surfaces[plan.stance_surface[before, f]]] for f in use]
         ratio, tau, _ = static_torque_ratio(model, data, [model.site_bodyid[sites[f]] for f in use], points, normals,
                                          mu, cap)
+        ratios[i] = ratio
         if ratio > worst or not where:
             j = -1 if tau is None else int(np.argmax(np.abs(tau) / torque_limits(model)))
             worst, where = ratio, {"sample": int(i), "step": int(plan.step[i]),
@@ -430,7 +466,7 @@ def _torque_check(plan, model, data, scenario, stride) -> Check:
     limit = float(np.min(torque_limits(model)))
     return Check("torques", worst <= 1.0, float(worst), 1.0, "", where,
                  f"least worst joint torque over static force distributions, as a fraction of the actuator limit "
-                 f"({limit:.3g} N m)")
+                 f"({limit:.3g} N m)", by_step(plan, ratios))
 
 
 def kinematic_checks(plan, model, scenario, sim) -> list[Check]:
