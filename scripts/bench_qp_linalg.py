@@ -2,8 +2,9 @@
 
     python scripts/bench_qp_linalg.py --sizes 1024 8192 65536 --out benchmarks/qp_linalg_gpu.json
 
-One iteration of ``vfi_jax.qp``'s IPM on the posture QP (n = 25, m = 64 rows) forms the
-reduced Newton matrix K = H + Wᵀ diag(ω) W + diag(d) (a batched 25 × 64 × 25 product),
+One iteration of ``vfi_jax.qp``'s IPM on the posture QP (n = 25, m rows: ``--rows``, 64 by
+default; the default planner's QPs have 158, scripts/posture_kkt_structure.py) forms the
+reduced Newton matrix K = H + Wᵀ diag(ω) W + diag(d) (a batched 25 × m × 25 product),
 factors it once and solves with it twice (predictor and corrector), each solve with one
 product by W and one by Wᵀ, plus the residuals' products. This times each of those
 operations alone, vmapped over B problems, for every ``vfi_jax.qp.cholesky`` method
@@ -74,11 +75,12 @@ def main():
     ap.add_argument("--sizes", type=int, nargs="+", default=[1024, 8192])
     ap.add_argument("--methods", nargs="+", default=list(cholesky.METHODS), choices=cholesky.METHODS)
     ap.add_argument("--dtype", default="float64", choices=("float64", "float32"))
+    ap.add_argument("--rows", type=int, default=64, help="m, the QP's rows")
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--out", default="benchmarks/qp_linalg_cpu.json")
     a = ap.parse_args()
     dtype = jnp.dtype(a.dtype)
-    n, m = 25, 64
+    n, m = 25, a.rows
     rng = np.random.default_rng(0)
     rows = []
     print(f"device {jax.devices()[0]}  jax {jax.__version__}  {dtype.name}", flush=True)

@@ -209,6 +209,28 @@ def test_the_timeout_does_not_count_compile_time(flat, monkeypatch):
 
 
 @pytest.mark.integration  # ~15 s
+def test_near_the_memory_map_limit_compiled_calls_are_dropped_or_a_clear_error_raised(monkeypatch):
+    """A CPU compile that could pass vm.max_map_count (LLVM would kill the process) first drops
+    the compiled expand calls and JAX's caches, and raises a RuntimeError that says what to do
+    if that frees too little; far from the limit nothing is dropped."""
+    from vfi_jax import machine
+    from vfi_jax import planner as pl
+
+    limit = 65_530
+    monkeypatch.setitem(pl._COMPILED, "sentinel", object())
+    monkeypatch.setattr(machine, "memory_maps", lambda: (1_000, limit))
+    pl._check_memory_maps("cpu")
+    assert "sentinel" in pl._COMPILED
+    seen = iter([(limit - 5_000, limit), (2_000, limit)])  # near the limit, then freed
+    monkeypatch.setattr(machine, "memory_maps", lambda: next(seen))
+    pl._check_memory_maps("cpu")
+    assert "sentinel" not in pl._COMPILED
+    monkeypatch.setattr(machine, "memory_maps", lambda: (limit - 5_000, limit))  # nothing to free
+    with pytest.raises(RuntimeError, match="vm.max_map_count"):
+        pl._check_memory_maps("cpu")
+    pl._check_memory_maps("gpu")  # GPU compiles are not counted
+
+
 def test_unreachable_goal_and_a_spent_call_budget_are_failed_plans(tmp_path):
     """A goal beyond the floor is a failed plan with its status; here the posture-call
     budget (read from the YAML) ends it after the first layer: one step, CALL_LIMIT."""

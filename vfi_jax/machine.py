@@ -67,3 +67,18 @@ def device() -> dict:
 def machine(packages=PACKAGES) -> dict:
     """``device()`` and ``versions(packages)`` together, with the load average."""
     return {**device(), "load_average": os.getloadavg()[0], "versions": versions(packages)}
+
+
+def memory_maps() -> tuple[int, int] | None:
+    """(memory maps this process holds, the most the kernel allows: ``vm.max_map_count``), on
+    Linux; None elsewhere. XLA's CPU compiler maps each compiled program's code in thousands of
+    pieces (a posture ``expand``: about 5,000 to 10,000), and a process that goes past the
+    limit dies in LLVM with a segmentation fault."""
+    try:
+        with open("/proc/self/maps") as f:
+            held = sum(1 for _ in f)
+        with open("/proc/sys/vm/max_map_count") as f:
+            return held, int(f.read())
+    except (OSError, ValueError):
+        return None
+

@@ -32,6 +32,7 @@ resolved at the edge (``vfi_jax.plan``, the CLI).
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -196,10 +197,34 @@ def _compiled_expand(problem, batch, example, mixed: bool = False):
     key = _expand_key(problem, batch, mixed)
     if key in _COMPILED:
         return _COMPILED[key], 0.0
+    _check_memory_maps(jax.default_backend())
     t = time.perf_counter()
     fn = (pm.expand_mixed_jit if mixed else pm.expand_jit).lower(problem, *example).compile()
     _COMPILED[key] = fn
     return fn, time.perf_counter() - t
+
+
+MAPS_PER_COMPILE = 11_000  # memory maps one CPU compile of expand may add (measured: 5,300 to 10,400)
+
+
+def _check_memory_maps(backend: str) -> None:
+    """Make room for one more CPU compile under the kernel's limit on a process's memory maps
+    (``machine.memory_maps``), whose breach kills the process in LLVM: near the limit, drop this
+    process's compiled expand calls and JAX's caches (they compile again when next used); if
+    that is not enough, raise a clear RuntimeError."""
+    maps = machine.memory_maps() if backend == "cpu" else None
+    if maps is None or maps[0] + MAPS_PER_COMPILE <= maps[1]:
+        return
+    _COMPILED.clear()
+    jax.clear_caches()
+    gc.collect()
+    maps = machine.memory_maps()
+    if maps is not None and maps[0] + MAPS_PER_COMPILE > maps[1]:
+        raise RuntimeError(
+            f"this process holds {maps[0]:,} memory maps of the {maps[1]:,} the kernel allows (vm.max_map_count), "
+            f"and compiling one more posture call on the CPU adds up to {MAPS_PER_COMPILE:,}: raise the limit "
+            "(sudo sysctl -w vm.max_map_count=1048576) or plan fewer scenarios or batch sizes in one process "
+            "(docs/installation.md)")
 
 
 def _expand_key(problem, batch: int, mixed: bool):
