@@ -17,6 +17,10 @@ from vfi_jax import robot as rb
 from vfi_jax import scenario as scm
 from vfi_jax.config import scenario as scfg
 from vfi_jax.posture import PostureStatus, generate_posture_jit
+from vfi_jax.posture.call import prepare
+from vfi_jax.posture.rows import holding_torque_ratio, is_valid
+from vfi_jax.posture.types import LIFT, PLACE
+from vfi_jax.robot import kinematics_and_jacobians
 from vfi_jax.sim.scene import load_sim_config, scene_to_mjcf
 from vfi_jax.sim.validate import qpos_of, static_torque_ratio
 from vfi_jax.torques import GRAVITY, joint_levers, torque_ratio
@@ -128,6 +132,64 @@ def _with_ratio(sc, ratio):
     return dataclasses.replace(sc.problem, params=dataclasses.replace(sc.problem.params, torque_ratio=ratio))
 
 
+def _oracle_ratio(sc, model, q, stance, holds):
+    """The oracle's torque ratio at q (25,) with the feet ``holds`` (list of leg indices) holding."""
+    robot = sc.problem.robot
+    weight = float(np.sum(model.body_mass)) * GRAVITY
+    sites = [model.site(f"foot_{leg}").id for leg in robot.leg_names]
+    cap, mu = float(sc.params.support.max_normal_force), float(sc.problem.env.friction[0])
+    data = _mujoco(model, np.asarray(q))
+    up = np.tile([0.0, 0.0, 1.0], (len(holds), 1))
+    pts = data.site_xpos[[sites[f] for f in holds]] - np.asarray(robot.foot_radius)[holds, None] * up
+    return static_torque_ratio(model, data, [model.site_bodyid[sites[f]] for f in holds], pts, up,
+                               np.full(len(holds), mu), cap * weight, edges=K)[0]
+
+
+def test_the_validity_check_bounds_the_holding_contacts_torque_ratio(flat):
+    """``rows.holding_torque_ratio`` is the oracle's ratio (MuJoCo, HiGHS) with every stance foot
+    holding while lifting and all but the FOI after, at the start posture with one foot g out of
+    the stance and each other foot as the FOI; and ``rows.is_valid`` with a finite
+    ``torque_ratio`` R refuses exactly the cases the row checks accept whose ratio is above R (R:
+    between the middle two of those cases' distinct ratios). The whole call's behaviour is the slow test
+    below."""
+    sc, model = flat
+    q0 = scm.start_configuration(sc, 0)
+    full = scm.start_stance(sc, q0)
+    legs = list(range(sc.problem.robot.n_legs))
+    cases = [(g, f, stage, [h for h in legs if h != g and (stage == LIFT or h != f)])
+             for g in (0, 1) for f in legs if f != g for stage in (LIFT, PLACE)]
+    want = [_oracle_ratio(sc, model, q0, full, holds) for *_, holds in cases]
+
+    def check(problem):
+        @jax.jit
+        def run(stance, foot, stage):
+            call = prepare(problem, stance, foot, jnp.asarray(0))
+            kin, jac = kinematics_and_jacobians(problem.robot, q0)
+            return holding_torque_ratio(problem, call, kin, jac, stage), is_valid(problem, call, q0, kin, jac, stage)
+        return run
+
+    def args(g, f, stage):
+        stance = dataclasses.replace(full, in_contact=full.in_contact.at[g].set(False))
+        return stance, jnp.asarray(f), jnp.asarray(stage)
+
+    rows_only = check(_with_ratio(sc, np.inf))
+    valid_rows = [bool(rows_only(*args(*c[:3]))[1]) for c in cases]
+    distinct = np.unique(np.round([w for w, v in zip(want, valid_rows) if v], 6))
+    assert distinct.size >= 2, distinct
+    k = distinct.size // 2 - 1
+    R = float(distinct[k] + distinct[k + 1]) / 2  # between two of the ratios, so no case is a tie
+    with_torques = check(_with_ratio(sc, R))
+    refused = accepted = 0
+    for (g, f, stage, _), w, v in zip(cases, want, valid_rows):
+        ours, valid = with_torques(*args(g, f, stage))
+        assert float(ours) == pytest.approx(w, rel=1e-6, abs=1e-9), (g, f, stage, float(ours), w)
+        assert bool(valid) == (v and w <= R), (g, f, stage, w, R, v)
+        refused += v and w > R
+        accepted += bool(valid)
+    assert refused >= 2 and accepted >= 2, (refused, accepted)
+
+
+@pytest.mark.slow
 def test_the_generator_keeps_the_torque_ratio(flat):
     """A call with ``torque_ratio`` keeps every sample of its trajectory within it (the
     oracle's ratio, MuJoCo and HiGHS), where the same call without the check goes beyond."""
