@@ -108,31 +108,7 @@ def test_torque_ratio_is_the_oracles(flat):
     assert finite >= 12 and infinite >= 1, (finite, infinite)
 
 
-def _worst_ratio(sc, model, stance, res, foot):
-    """The oracle's largest torque ratio over the samples of a call's trajectory (MuJoCo, HiGHS),
-    with the contacts that hold at each: all while lifting, all but ``foot`` after."""
-    robot = sc.problem.robot
-    weight = float(np.sum(model.body_mass)) * GRAVITY
-    sites = [model.site(f"foot_{leg}").id for leg in robot.leg_names]
-    cap, mu = float(sc.params.support.max_normal_force), float(sc.problem.env.friction[0])
-    out = 0.0
-    for k in range(int(res.length)):
-        q, stage = np.asarray(res.trajectory[k]), int(res.trajectory_stage[k])
-        data = _mujoco(model, q)
-        use = [f for f in range(len(sites)) if bool(stance.in_contact[f]) and (stage == 0 or f != foot)]
-        up = np.tile([0.0, 0.0, 1.0], (len(use), 1))
-        pts = data.site_xpos[[sites[f] for f in use]] - np.asarray(robot.foot_radius)[use, None] * up
-        r, _, _ = static_torque_ratio(model, data, [model.site_bodyid[sites[f]] for f in use], pts, up,
-                                      np.full(len(use), mu), cap * weight, edges=K)
-        out = max(out, r)
-    return out
-
-
-def _with_ratio(sc, ratio):
-    return dataclasses.replace(sc.problem, params=dataclasses.replace(sc.problem.params, torque_ratio=ratio))
-
-
-def _oracle_ratio(sc, model, q, stance, holds):
+def _oracle_ratio(sc, model, q, holds):
     """The oracle's torque ratio at q (25,) with the feet ``holds`` (list of leg indices) holding."""
     robot = sc.problem.robot
     weight = float(np.sum(model.body_mass)) * GRAVITY
@@ -143,6 +119,21 @@ def _oracle_ratio(sc, model, q, stance, holds):
     pts = data.site_xpos[[sites[f] for f in holds]] - np.asarray(robot.foot_radius)[holds, None] * up
     return static_torque_ratio(model, data, [model.site_bodyid[sites[f]] for f in holds], pts, up,
                                np.full(len(holds), mu), cap * weight, edges=K)[0]
+
+
+def _worst_ratio(sc, model, stance, res, foot):
+    """The oracle's largest torque ratio over the samples of a call's trajectory, with the
+    contacts that hold at each: all while lifting, all but ``foot`` after."""
+    out, legs = 0.0, range(sc.problem.robot.n_legs)
+    for k in range(int(res.length)):
+        stage = int(res.trajectory_stage[k])
+        holds = [f for f in legs if bool(stance.in_contact[f]) and (stage == LIFT or f != foot)]
+        out = max(out, _oracle_ratio(sc, model, res.trajectory[k], holds))
+    return out
+
+
+def _with_ratio(sc, ratio):
+    return dataclasses.replace(sc.problem, params=dataclasses.replace(sc.problem.params, torque_ratio=ratio))
 
 
 def test_the_validity_check_bounds_the_holding_contacts_torque_ratio(flat):
@@ -158,7 +149,7 @@ def test_the_validity_check_bounds_the_holding_contacts_torque_ratio(flat):
     legs = list(range(sc.problem.robot.n_legs))
     cases = [(g, f, stage, [h for h in legs if h != g and (stage == LIFT or h != f)])
              for g in (0, 1) for f in legs if f != g for stage in (LIFT, PLACE)]
-    want = [_oracle_ratio(sc, model, q0, full, holds) for *_, holds in cases]
+    want = [_oracle_ratio(sc, model, q0, holds) for *_, holds in cases]
 
     def check(problem):
         @jax.jit
