@@ -287,11 +287,12 @@ def slip_check(plan, trace: Trace, settings) -> Check:
     slid = np.zeros(len(plan.q))
     for i, (use, _before, moving) in enumerate(holding_contacts(plan)):
         for f in use:
-            if f != moving:
-                slid[i] = max(slid[i], float(trace.slip[i, f]))
-            if f != moving and trace.slip[i, f] > worst:
-                worst, where = float(trace.slip[i, f]), {"sample": i, "step": int(plan.step[i]),
-                                                         "foot": plan.meta["leg_names"][f]}
+            if f == moving:
+                continue
+            slid[i] = max(slid[i], float(trace.slip[i, f]))
+            if slid[i] > worst:
+                worst = float(slid[i])
+                where = {"sample": i, "step": int(plan.step[i]), "foot": plan.meta["leg_names"][f]}
     return Check("contact_slip", worst <= settings["slip_tol"], worst, settings["slip_tol"], "m", where,
                  "how far a planned contact slid over its surface since its contact began", by_step(plan, slid))
 
