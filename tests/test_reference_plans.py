@@ -9,7 +9,8 @@ rather than a constant (round-off again: ≤ 4e-7 in q, the same steps, stances,
 counts); and again when the exact collision models (``collision`` and ``self_collision``:
 capsules) became the default (issue 37), which changes the plans by design: flat_ground now takes
 7 steps (14 stance changes, 42 calls; 6 steps before), stepping_stones 11 (22, 167 calls; 10
-before). A change that is
+before); and stepping_stones again when its scenario file set Φ's balance term (w_b = 5): 10 steps
+(20 stance changes, 147 calls), by design too. A change that is
 meant to preserve behaviour must leave them alone: the same executed steps, moves, feet and
 surfaces of interest, stances and statuses, and every position within 1e-9 (m; quaternion
 components, rad). A change that is meant to alter plans regenerates them and says so.

@@ -28,11 +28,9 @@ KNOWN_HERE: dict[str, set[str]] = {}
 
 # plans that do not reach their goals today, and why: they fail their test (strict: one that starts to
 # pass fails it too, so that this list is kept true)
-NOT_REACHED = {
-    ("stepping_stones_raised", 1): "NO_PROGRESS with the exact collision models (the default since 40c3c85), as "
-                                   "stepping_stones seed 100 (benchmarks/RESULTS.md, 'The exact models as the "
-                                   "default'); not diagnosed yet",
-}
+# (none since the stepping stones weigh Φ's balance term: the raised stones' seed 1 ended NO_PROGRESS before,
+# benchmarks/RESULTS.md, "Φ's balance term on stepping stones")
+NOT_REACHED: dict[tuple[str, int], str] = {}
 CASES = [pytest.param(path, seed, id=f"{path.stem}-s{seed}",
                       marks=[pytest.mark.xfail(strict=True, reason=NOT_REACHED[path.stem, seed])]
                       if (path.stem, seed) in NOT_REACHED else [])
