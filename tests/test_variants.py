@@ -26,15 +26,9 @@ def test_the_variants_load_with_their_own_names():
 KNOWN_HERE: dict[str, set[str]] = {}
 
 
-# plans that do not reach their goals today, and why: they fail their test (strict: one that starts to
-# pass fails it too, so that this list is kept true)
-# (none since the stepping stones weigh Φ's balance term: the raised stones' seed 1 ended NO_PROGRESS before,
-# benchmarks/RESULTS.md, "Φ's balance term on stepping stones")
-NOT_REACHED: dict[tuple[str, int], str] = {}
-CASES = [pytest.param(path, seed, id=f"{path.stem}-s{seed}",
-                      marks=[pytest.mark.xfail(strict=True, reason=NOT_REACHED[path.stem, seed])]
-                      if (path.stem, seed) in NOT_REACHED else [])
-         for path in VARIANTS for seed in (0, 1)]
+# every variant's plans reach their goals (the raised stones' seed 1 ended NO_PROGRESS until the stepping
+# stones weighed Φ's balance term: benchmarks/RESULTS.md, "Φ's balance term on stepping stones")
+CASES = [pytest.param(path, seed, id=f"{path.stem}-s{seed}") for path in VARIANTS for seed in (0, 1)]
 
 
 @pytest.mark.slow  # ~20-60 s a plan on 2 cores, with the compiles

@@ -36,9 +36,6 @@ posture:
 search:
   horizon: 1
   max_steps: 80
-  # Φ's balance term (the planner's default is 0; chimney_walking's 5, not tuned here): without it
-  # 5 of 12 untuned start draws (seeds 103-114) ended NO_PROGRESS or at the call budget (seed 100,
-  # diagnosed: a hind foot stranded on the start floor 0.6 m behind the others); with it 12 of 12
-  # reached the goal, in 22.0 stance changes against 27.1 and half the posture calls
-  # (benchmarks/RESULTS.md, "Φ's balance term on stepping stones")
+  # Φ's balance term, as stepping_stones.yaml sets it (benchmarks/RESULTS.md, "Φ's balance term on
+  # stepping stones")
   balance_weight: 5.0
